@@ -24,6 +24,7 @@ def run_dm(border_plan, steps):
     phase-3 spike arrives). Returns the place -> map weights at every step and the map spikes."""
     net = Network(name="dm", seed=0)
     net.input("border", N * L)
+    net.input("border_free", N)
     net.input("place", 1)
     add_dm(net, P)
     net.probe("place->map", "w")
@@ -39,41 +40,46 @@ def run_dm(border_plan, steps):
     return r["place->map:w"].values, r["map:spikes"]
 
 
-def test_potentiation_competition_and_a_read_out_that_leaves_the_map_alone():
+def test_potentiation_wta_competition_and_a_read_out_that_leaves_the_map_alone():
     k = 20
     n0, n1 = k * L + 0, k * L + 1
-    # 120 cycles seeing level 0 at direction k, then 100 cycles seeing level 1 there, then nothing
-    steps = 1000 * PERIOD
-    w, spikes = run_dm([(1, 120, n0), (121, 220, n1)], steps)
-    x_phase0 = 127 * np.exp(-3 / 16)  # the place cell's trace 3 steps after its spike (phase 1 -> phase 0)
-    x_phase3 = 127 * np.exp(-2 / 16)
-    a, c, b = 2**-6, 2**-7, 2**-7
-    decay = b * x_phase0 / 512  # per step, u9
+    # 300 cycles seeing level 0 at direction k, then 700 cycles seeing level 1 there, then 3000 of nothing
+    steps = 4000 * PERIOD
+    w, spikes = run_dm([(1, 300, n0), (301, 1000, n1)], steps)
+    x1_phase0 = 127 * np.exp(-3 / 16)  # the place cell's trace 3 steps after its spike (phase 1 -> phase 0)
+    x2_after = P.x2_impulse / (1 - np.exp(-PERIOD / P.x2_tau))  # the fast trace's steady state at the spike
+    x2_phase3 = x2_after * np.exp(-2 / P.x2_tau)
+    a, c, b = 2**-8, 2**-7, 2**-7
+    decay = b * x1_phase0 / 512  # per step, u9
 
     def slope(i, t0, t1):
         return (w[t1, i] - w[t0, i]) / (t1 - t0)
 
-    # learning level 0 (before the weight saturates at 255): A x1 per cycle, minus the slow decay
-    assert slope(n0, 40, 440) == pytest.approx(a * x_phase0 / PERIOD - decay, rel=0.1)
-    # the other levels of direction k never grow: the competition holds them at 0
-    assert w[: 120 * PERIOD, k * L + 1 : k * L + 3].max() == 0
-    # level 1 now: it grows as level 0 did, and level 0 is unlearned at C x1 per cycle
-    t0 = 120 * PERIOD + 20
-    assert slope(n1, t0, t0 + 360) == pytest.approx(a * x_phase0 / PERIOD - decay, rel=0.1)
-    assert slope(n0, t0, t0 + 360) == pytest.approx(-c * x_phase3 / PERIOD - decay, rel=0.15)
+    # learning level 0: A x1 per cycle, minus the slow decay
+    assert slope(n0, 40, 1199) == pytest.approx(a * x1_phase0 / PERIOD - decay, rel=0.1)
+    # the other levels of direction k never grow
+    assert w[: 300 * PERIOD, k * L + 1 : k * L + 3].max() == 0
+    # level 1 now: WTA: it cannot be learned while level 0 is recalled; level 0 is unlearned at C x2 per cycle
+    recalled0 = w[:, n0] > P.map_vth
+    t_b = 300 * PERIOD + 8
+    t_free = t_b + int(np.argmin(recalled0[t_b:]))  # level 0 drops below the read-out threshold
+    assert t_free < 1000 * PERIOD - 600
+    assert w[t_b:t_free, n1].max() == 0
+    assert slope(n0, t_b, t_free) == pytest.approx(-c * x2_phase3 / PERIOD - decay, rel=0.2)
+    # then level 1 is learned at the full rate while level 0 goes on being unlearned
+    assert slope(n1, t_free + 8, 1000 * PERIOD) == pytest.approx(a * x1_phase0 / PERIOD - decay, rel=0.15)
+    assert w[1000 * PERIOD, n0] < P.map_vth < w[1000 * PERIOD, n1]
     # no other synapse changed (other directions are never driven)
     others = np.ones(N * L, bool)
     others[[n0, n1, k * L + 2]] = False
     assert w[:, others].max() == 0
-    # read-out: after the drive stops both levels are above threshold and fire at phase 1 every cycle;
-    # their weights then change only by the u9 decay (-B x1 every 512 steps)
-    t_end = 220 * PERIOD + 8
-    assert w[t_end, n0] > P.map_vth and w[t_end, n1] > P.map_vth
+    # read-out: after the drive stops level 1 fires at phase 1 every cycle, and its weight changes only by
+    # the u9 decay (~19 decrements of 1 here; a 35% tolerance is 3 sigma): the read-out terms cancel exactly
+    t_end = 1000 * PERIOD + 8
     late = spikes.spike_steps > t_end
     assert set((spikes.spike_steps[late] % PERIOD).tolist()) == {PHASE_PLACE}
-    assert set(spikes.spike_ids[late].tolist()) == {n0, n1}
-    for i in (n0, n1):
-        assert slope(i, t_end, steps - 1) == pytest.approx(-decay, rel=0.25)
+    assert set(spikes.spike_ids[late].tolist()) == {n1}
+    assert slope(n1, t_end, steps - 1) == pytest.approx(-decay, rel=0.35)
 
 
 def test_one_turn_learns_the_polar_profile():
@@ -96,6 +102,12 @@ def test_one_turn_learns_the_polar_profile():
     near = [set(true[(k + d) % N] for d in (-1, 0, 1)) for k in range(N)]
     wrong = [k for k in range(N) if learned[k] >= 0 and learned[k] not in near[k]]
     assert not wrong, f"directions {wrong}: learned {learned[wrong]}, world {true[wrong]}"
-    # one level per direction: the competition
+    # one class per direction: the competition
     wk = w.reshape(N, L)
     assert ((wk > P.map_vth).sum(axis=1) <= 1).mean() >= 0.95
+    # the free-space class: learned where nothing is within range, never beside a level of the same direction
+    free = run.result["place->map_free:w"].values[-1] > P.map_vth
+    assert not (free & (wk > P.map_vth).any(axis=1)).any()
+    if (~mappable).sum() >= 5:
+        assert free[~mappable].mean() >= 0.8, f"{free[~mappable].mean():.2f} of free directions learned as free"
+    assert free[mappable].mean() <= 0.1

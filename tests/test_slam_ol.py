@@ -17,12 +17,15 @@ N, F, L = P.n_hd, P.n_bins, P.n_levels
 STEPS, SETTLE = 3200, 400
 
 
-def run_ol(map_on, levels):
+def run_ol(map_on, levels, free_on=None):
     """OL and IOL spike counts per heading after SETTLE steps, and OL spike trains (bool steps x N).
 
-    ``map_on``: (N, L) bool, the map neurons the place cell recalls; ``levels``: the view, level per bin."""
+    ``map_on``: (N, L) bool, the map neurons the place cell recalls; ``free_on``: (N,) bool, the recalled
+    free-space map neurons; ``levels``: the view, level per bin."""
+    free_on = np.zeros(N, bool) if free_on is None else free_on
     net = Network(name="ol", seed=0)
     net.input("map", N * L)
+    net.input("map_free", N)
     net.input("sensory", F * L)
     net.input("inverse", F * L)
     add_dither(net, P)
@@ -38,6 +41,8 @@ def run_ol(map_on, levels):
     # sensory and inverse spikes arrive; an input group's spike arrives in its own step
     ts = t[t % PERIOD == (PHASE_PLACE + 1) % PERIOD]
     sched.add(net, "map", np.repeat(ts, len(recall)), np.tile(recall, len(ts)))
+    recall_free = np.flatnonzero(free_on)
+    sched.add(net, "map_free", np.repeat(ts, len(recall_free)), np.tile(recall_free, len(ts)))
     sched.add(net, "sensory", np.repeat(ts, len(sens)), np.tile(sens, len(ts)))
     sched.add(net, "inverse", np.repeat(ts, len(inv)), np.tile(inv, len(ts)))
     r = run_local(net, STEPS, schedule=sched)
@@ -50,9 +55,12 @@ def run_ol(map_on, levels):
     return out
 
 
-def brute_force(map_on, levels):
+def brute_force(map_on, levels, free_on=None):
     """Matches M_h and mismatches X_h of heading h: for every bin j and level l, map neuron (h + j - 6, l)
-    recalled and the camera seeing level l in bin j (a match), or seeing something else (a mismatch)."""
+    recalled and the camera seeing level l in bin j (a match), or seeing something else (a mismatch); for
+    the free-space class of direction h + j - 6, the camera seeing nothing in range in bin j (a match) or a
+    wall at any level (a mismatch)."""
+    free_on = np.zeros(N, bool) if free_on is None else free_on
     M, X = np.zeros(N), np.zeros(N)
     for h in range(N):
         for j in range(F):
@@ -63,6 +71,9 @@ def brute_force(map_on, levels):
                 if map_on[k, l]:
                     M[h] += levels[j] == l
                     X[h] += levels[j] != l
+            if free_on[k]:
+                M[h] += levels[j] == L
+                X[h] += levels[j] != L
     return M, X
 
 
@@ -80,13 +91,13 @@ def random_world(rng):
     map_on[np.flatnonzero(lev >= 0), lev[lev >= 0]] = True
     two = rng.choice(N, 4, replace=False)
     map_on[two, rng.integers(0, L, 4)] = True
-    return map_on
+    return map_on, lev < 0  # the free-space class where no level is mapped
 
 
 def test_rates_follow_the_brute_force_score():
     rng = np.random.default_rng(3)
     for trial in range(2):
-        map_on = random_world(rng)
+        map_on, free_on = random_world(rng)
         mapped = map_on.any(axis=1)
         full = [h for h in range(N) if mapped[(h + np.arange(F) - F // 2) % N].sum() >= F - 2]
         h_true = int(rng.choice(full))  # a heading that sees walls in (almost) every bin
@@ -97,9 +108,9 @@ def test_rates_follow_the_brute_force_score():
         levels[rng.integers(F)] = NO_DATA
         j = int(rng.integers(F))
         levels[j] = (levels[j] + 1) % (L + 1)
-        M, X = brute_force(map_on, levels)
+        M, X = brute_force(map_on, levels, free_on)
         want_ol, want_iol = expected_rates(M, X)
-        got = run_ol(map_on, levels)
+        got = run_ol(map_on, levels, free_on)
         got_ol, got_iol = got["ol"].mean(axis=0), got["iol"].mean(axis=0)
         # the dither has 17 levels: rates are exact to 1/34, plus the integrators' in-cycle ripple
         np.testing.assert_allclose(got_iol, want_iol, atol=0.05, err_msg=f"trial {trial}: IOL")

@@ -23,7 +23,7 @@ from .net.params import SlamParams
 from .world.geometry import Environment, load_environment, rasterise
 from .world.sim import SimConfig, simulate
 
-GROUPS = ("hd", "t_up", "t_down", "border", "map", "ol", "iol", "bi")
+GROUPS = ("hd", "t_up", "t_down", "border", "border_free", "map", "map_free", "ol", "iol", "bi")
 
 
 @dataclass
@@ -107,7 +107,8 @@ def run_slam(
     net = build_slam_network(p, visual=visual, seed=seed)
     for g in GROUPS if record_all else ("hd", "ol", "bi"):
         net.probe(g, "spikes")
-    net.probe("place->map", "w", every=max(1, steps // 100))
+    for c in ("place->map", "place->map_free"):
+        net.probe(c, "w", every=max(1, steps // 100))
     known_start = live is None and recording.gt_t is not None
     spec = GatewaySpec(GatewaySpec.params_dict(p), visual, seed, steps, float(t0),
                        float(recording.heading_at([t0])[0]) if known_start else 0.0, int(correct_after_s / p.dt),

@@ -36,11 +36,12 @@ def gateway_config(p: SlamParams, steps: int, initial_heading: float = 0.0, init
         speed_unit=p.hd_step,
         place_period=PERIOD,
         place_phase=PHASE_PLACE,
-        # sensory spikes are read at phase 2 (likelihood leaves, with the map read-out) and phase 3 (border
-        # leaves); inverse spikes only at phase 2: firing only then halves the synaptic traffic, same result
+        # sensory and inverse spikes are read at phase 2 (likelihood leaves, with the map read-out) and at
+        # phase 3 (border leaves; free-space border cells read the inverse neurons); no map spike arrives
+        # at a likelihood leaf at phase 3, so those spikes cannot be matched there
         sensory_period=PERIOD,
         sensory_phases=((PHASE_PLACE + 1) % PERIOD, PHASE_BORDER),
-        inverse_phases=((PHASE_PLACE + 1) % PERIOD,),
+        inverse_phases=((PHASE_PLACE + 1) % PERIOD, PHASE_BORDER),
         pulses=(
             Pulse("hd_init", initial_bump(p, initial_heading), 1, init_steps),
             Pulse("bi_enable", (0,), correct_after + 1, steps),

@@ -1,19 +1,21 @@
 """OL: likelihood neurons, the learned map matched against the current view.
 
 Likelihood neuron h (a heading) has one leaf per (bin j, level l) that passes only when two spikes
-coincide: map neuron (k = h + j - 6, l) and sensory neuron (j, l). Map neurons fire at phase 1 when read
-out by the place cell (arriving at phase 2) and at phases 0 and 3 when learning (arriving at phases 1 and
-0); the gateway drives sensory neurons only at phases 2 and 3 and inverse neurons only at phase 2, so only
-read-out spikes can ever be matched. A sum tree feeds ``acc``, a leaky integrator dendrite that never
-spikes (so it never resets): its voltage is the match count averaged over ~``4096 / dv`` steps. The
-memoryless soma adds the shared dither (clock.py) and fires when the sum crosses its threshold, so its
-rate is a linear function of the integrated score, clipped to [0, 1] spike per step, and equal scores give
-identical spike trains.
+coincide: map neuron (k = h + j - 6, l) and sensory neuron (j, l); and one leaf per bin for the free-space
+class: free map neuron k with all three inverse neurons of bin j (the camera sees nothing within range),
+a 4-way coincidence of half weights. Map neurons fire at phase 1 when read out by the place cell
+(arriving at phase 2) and at phases 0 and 3 when learning (arriving at phases 1 and 0); the gateway
+drives sensory and inverse neurons only at phases 2 and 3, so only read-out spikes can ever be matched.
+A sum tree feeds ``acc``, a leaky integrator dendrite that never spikes (so it never resets): its voltage
+is the match count averaged over ~``4096 / dv`` steps. The memoryless soma adds the shared dither
+(clock.py) and fires when the sum crosses its threshold, so its rate is a linear function of the
+integrated score, clipped to [0, 1] spike per step, and equal scores give identical spike trains.
 
 The inhibitory branch is the same computation against the *inverse* sensory neurons (the map says level
-l where the camera sees another level, or nothing): an interneuron per heading (IOL, rate = mismatches /
-12) whose spikes inhibit its likelihood neuron's integrator, because a join can only add. One mismatch
-cancels ``ol_beta`` matches.
+l where the camera sees another level, or nothing) and, for the free-space class, against the sensory
+neurons (the map says free where the camera sees a wall): an interneuron per heading (IOL, rate =
+mismatches / 12) whose spikes inhibit its likelihood neuron's integrator, because a join can only add.
+One mismatch cancels ``ol_beta`` matches.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ def match_unit(p: SlamParams, dv: int) -> float:
 
 
 def _matcher(p: SlamParams, dv: int, vth_v: float) -> Neuron:
-    leaves = [f"e{j}_{l}" for j in range(p.n_bins) for l in range(p.n_levels)]
+    leaves = [f"e{j}_{l}" for j in range(p.n_bins) for l in [*range(p.n_levels), "f"]]
     comps = {c: coincidence_leaf(2, p.leaf_w) for c in leaves}
     nodes, joins, top = sum_tree(leaves, "s")
     comps |= nodes
@@ -66,15 +68,26 @@ def add_ol(net: Network, p: SlamParams) -> None:
     _dither(net, p, "ol", (p.ol_rate_hi - p.ol_rate_lo) * mu_o, wexp=7)
     _dither(net, p, "iol", p.iol_rate_hi * mu_i, wexp=6)
     h = np.arange(N)
+    half = p.leaf_w // 2
     for j in range(F):
+        k = allocentric(p, h, j)
         for l in range(L):
             leaf = f"e{j}_{l}"
-            k = allocentric(p, h, j)
             for grp, sense in (("ol", "sensory"), ("iol", "inverse")):
                 net.connect("map", (grp, leaf), w=p.leaf_w, kind="edges", pre=k * L + l, post=h,
                             name=f"map->{grp}.{leaf}")  # fmt: skip
                 net.connect(sense, (grp, leaf), w=p.leaf_w, kind="edges", pre=np.full(N, j * L + l), post=h,
                             name=f"{sense}->{grp}.{leaf}")  # fmt: skip
+        # the free-space class: a match is map_free(k) with the bin's three inverse neurons (a free bin), a
+        # 4-way coincidence of half weights; a mismatch is map_free(k) with any sensory neuron (a wall)
+        leaf = f"e{j}_f"
+        three = np.repeat(j * L + np.arange(L), N), np.tile(h, L)
+        net.connect("map_free", ("ol", leaf), w=half, kind="edges", pre=k, post=h, name=f"map_free->ol.{leaf}")
+        net.connect("inverse", ("ol", leaf), w=half, kind="edges", pre=three[0], post=three[1],
+                    name=f"inverse->ol.{leaf}")  # fmt: skip
+        net.connect("map_free", ("iol", leaf), w=p.leaf_w, kind="edges", pre=k, post=h, name=f"map_free->iol.{leaf}")
+        net.connect("sensory", ("iol", leaf), w=p.leaf_w, kind="edges", pre=three[0], post=three[1],
+                    name=f"sensory->iol.{leaf}")  # fmt: skip
     # an IOL spike (rate X / 12 per step) takes ol_beta * 12 / tau_ol mu-steps from the OL integrator, so
     # in the mean it subtracts ol_beta mu per mismatch
     w_inh = p.ol_beta * mu_o * p.iol_rate_hi / (4096 / p.ol_acc_dv)

@@ -59,12 +59,15 @@ class SlamParams:
     # DM: map neurons, recall when the learned weight > map_vth (the place cell alone); border drive 64 > 40
     map_w_border: int = 64
     map_vth: int = 40
-    # eq. (1) with documented factors (dm.py): potentiation A = 2^-6 at phase 0 (u2), competition C = 2^-7 for
-    # a spike at phase 3 (the u2 and x0 products cancel it at phases 0 and 1), decay B = 2^-7 every 512 steps.
-    # With C and B multiples of 2^-7 every product is a whole number of accumulator units (7 fractional
-    # bits) for the integer traces, so the read-out's two products cancel exactly (no floor-rounding leak)
-    learn_rule: str = "dw = 3*2^-7*x1*y0*u2 - 2^-7*x1*y0 + 2^-7*x1*y0*x0 - 2^-7*x1*u9"
-    map_w_compete: int = 64  # border (k, l) -> map (k, l' != l) at phase 3: a spike there depresses
+    # eq. (1) with documented factors (dm.py): potentiation A x1 at phase 0 (u2), A = 2^-8; competition C x2 for
+    # a spike at phase 3 (the u2 and x0 products cancel it at phases 0 and 1), C = 2^-7 on the place cell's fast
+    # second trace x2 (~31 at phase 3, so C x2 ~ 0.24 per cycle); decay B x1 every 512 steps, B = 2^-7. The C
+    # products are whole numbers of accumulator units (integer x2 times 2^-7), so they cancel exactly
+    learn_rule: str = "dw = 2^-8*x1*y0*u2 + 2^-7*x2*y0*u2 - 2^-7*x2*y0 + 2^-7*x2*y0*x0 - 2^-7*x1*u9"
+    x2_impulse: int = 32
+    x2_tau: float = 4.0
+    map_w_compete: int = 128  # border (k, l) -> map (k, l' != l) at phase 3: a spike there depresses
+    map_w_wta: int = 64  # recalled map (k, l) -> map (k, l' != l) at phase 0: blocks learning another level
 
     # shared dither (the likelihood neurons' rate code): n levels, one per step, in a well-spread order; odd,
     # so that every level meets every phase of the 4-step cycle

@@ -30,12 +30,9 @@ def coincidence_leaf(n_inputs: int, w: int) -> Compartment:
     return Compartment(vth=int(w * (n_inputs - 0.5)), thr_mode="pass_v", **MEMORYLESS)
 
 
-def add_rft(net: Network, p: SlamParams) -> None:
-    F, L, N = p.n_bins, p.n_levels, p.n_hd
-    net.input("sensory", F * L)
-    net.input("inverse", F * L)
-    net.input("place", p.n_places)
-    leaves = [f"c{j}" for j in range(F)]
+def border_neuron(p: SlamParams) -> Neuron:
+    """12 coincidence leaves -> ADD tree whose top needs ``border_min`` coincidences -> AND(top, phase gate)."""
+    leaves = [f"c{j}" for j in range(p.n_bins)]
     comps = {c: coincidence_leaf(2, p.leaf_w) for c in leaves}
     nodes, joins, top = sum_tree(leaves, "s")
     comps |= nodes
@@ -44,13 +41,32 @@ def add_rft(net: Network, p: SlamParams) -> None:
     comps["gate"] = Compartment(vth=10, **MEMORYLESS)
     comps["soma"] = Compartment(vth=0, bias=1, **MEMORYLESS)
     joins["soma"] = Join("AND", top, "gate")
-    net.group("border", N * L, Neuron(comps, joins))  # neuron index k * L + l
+    return Neuron(comps, joins)
+
+
+def add_rft(net: Network, p: SlamParams) -> None:
+    F, L, N = p.n_bins, p.n_levels, p.n_hd
+    net.input("sensory", F * L)
+    net.input("inverse", F * L)
+    net.input("place", p.n_places)
+    net.group("border", N * L, border_neuron(p))  # neuron index k * L + l
+    net.group("border_free", N, border_neuron(p))  # direction k: nothing within the mapped range
     k, l = np.meshgrid(np.arange(N), np.arange(L), indexing="ij")
+    half = p.leaf_w // 2
     for j in range(F):
         hd_cell = (k - j + F // 2) % N
         net.connect("hd", ("border", f"c{j}"), w=p.leaf_w, kind="edges", pre=hd_cell.ravel(),
                     post=(k * L + l).ravel(), name=f"hd->border.c{j}")  # fmt: skip
         net.connect("sensory", ("border", f"c{j}"), w=p.leaf_w, kind="edges", pre=(j * L + l).ravel(),
                     post=(k * L + l).ravel(), name=f"sensory->border.c{j}")  # fmt: skip
+        # a free bin fires all three of its inverse neurons (a wall at level l fires only the other two):
+        # the free leaf is a 4-way coincidence of half weights, HD cell and the bin's three inverse neurons
+        kk = np.arange(N)
+        net.connect("hd", ("border_free", f"c{j}"), w=half, kind="edges", pre=(kk - j + F // 2) % N, post=kk,
+                    name=f"hd->border_free.c{j}")  # fmt: skip
+        net.connect("inverse", ("border_free", f"c{j}"), w=half, kind="edges",
+                    pre=np.repeat(j * L + np.arange(L), N), post=np.tile(kk, L),
+                    name=f"inverse->border_free.c{j}")  # fmt: skip
     delay = (PHASE_BORDER - PHASE_PLACE) % 4  # the place spike at phase 1 opens the gate at phase 3
-    net.connect("place", ("border", "gate"), w=64, kind="dense", delay=delay, name="place->border.gate")
+    for g in ("border", "border_free"):
+        net.connect("place", (g, "gate"), w=64, kind="dense", delay=delay, name=f"place->{g}.gate")
