@@ -134,6 +134,27 @@ def test_place_and_pulse_and_phases():
     assert [t for t, o in enumerate(out, 1) if "init" in o] == [2, 3]
 
 
+def test_phase_groups_send_each_phase_to_its_own_input_group():
+    rec = _rec()
+    net = _net()
+    net.input("sensory_b", BINS.n_bins * BINS.n_levels)
+    cfg = GatewayConfig(sensory_period=4, sensory_phases=(2, 3), inverse_phases=(2,),
+                        phase_groups={("sensory", 3): "sensory_b"})  # fmt: skip
+    out = [SensorGateway(net, rec, BINS, cfg).spikes_at(t) for t in range(1, 9)]
+    assert [t for t, o in enumerate(out, 1) if "sensory" in o] == [2, 6]
+    assert [t for t, o in enumerate(out, 1) if "sensory_b" in o] == [3, 7]
+    assert out[2]["sensory_b"].tolist() == out[1]["sensory"].tolist() == [0, 3]  # the same view, another group
+    with pytest.raises(ValueError, match="does not fire at phase 1"):
+        GatewayConfig(sensory_period=4, sensory_phases=(2,), phase_groups={("sensory", 1): "sensory_b"})
+    with pytest.raises(ValueError, match="role 'speed'"):
+        GatewayConfig(sensory_phases=(0,), phase_groups={("speed", 0): "sensory_b"})
+    with pytest.raises(ValueError, match="needs an input group 'nope'"):
+        SensorGateway(net, rec, BINS, GatewayConfig(sensory_phases=(0,), phase_groups={("inverse", 0): "nope"}))
+    net.input("small", 2)
+    with pytest.raises(ValueError, match="'small' .inverse at phase 0. must have 4 neurons, has 2"):
+        SensorGateway(net, rec, BINS, GatewayConfig(sensory_phases=(0,), phase_groups={("inverse", 0): "small"}))
+
+
 def test_unknown_place_and_wrong_groups_are_clear_errors():
     rec = _rec(place_t=np.array([0.0]), place_id=np.array([5]))
     gw = _gw(rec)

@@ -31,7 +31,7 @@ def run_border(bump, levels):
     t = np.arange(1, steps + 1)
     sched.add(net, "hd", np.repeat(t, len(bump)), np.tile(bump, steps))  # the ring fires every step
     ts = t[np.isin(t % PERIOD, ((PHASE_PLACE + 1) % PERIOD, PHASE_BORDER))]  # the gateway's sensory phases
-    sched.add(net, "sensory", np.repeat(ts, len(sens)), np.tile(sens, len(ts)))
+    sched.add(net, "sensory_rft", np.repeat(ts, len(sens)), np.tile(sens, len(ts)))
     tp = t[t % PERIOD == PHASE_PLACE]
     sched.add(net, "place", tp, np.zeros(len(tp), int))
     d = run_local(net, steps, schedule=sched)["border:spikes"]
@@ -114,5 +114,5 @@ def test_nothing_fires_without_the_place_gate_or_without_a_bump():
     sens, _ = level_neurons(levels, L)
     t = np.arange(1, 41)
     sched.add(net, "hd", np.repeat(t, 5), np.tile(bump_at(30, 5), 40))
-    sched.add(net, "sensory", np.repeat(t, len(sens)), np.tile(sens, 40))
+    sched.add(net, "sensory_rft", np.repeat(t, len(sens)), np.tile(sens, 40))
     assert len(run_local(net, 40, schedule=sched)["border:spikes"].spike_steps) == 0  # no place cell

@@ -63,6 +63,11 @@ class GatewayConfig:
     groups: dict[str, str] = field(
         default_factory=lambda: {"speed": "speed", "sensory": "sensory", "inverse": "inverse", "place": "place"}
     )
+    # (role, phase) -> input group: at that phase the sensory or inverse spikes go to a group of their own
+    # instead of ``groups[role]``. A network whose readers of the view listen at different phases gives each
+    # phase its own input neurons, so a spike reaches only the synapses that can use it (a spike on an
+    # axon reaches every synapse of that axon)
+    phase_groups: dict[tuple[str, int], str] = field(default_factory=dict)
     pulses: tuple[Pulse, ...] = ()
 
     def __post_init__(self) -> None:
@@ -74,6 +79,13 @@ class GatewayConfig:
                 raise ValueError(f"GatewayConfig.{name} must be positive and finite, got {v}")
         if not (isinstance(self.sensory_period, int) and self.sensory_period >= 1):
             raise ValueError(f"GatewayConfig.sensory_period must be a positive integer, got {self.sensory_period}")
+        for (role, phase), group in self.phase_groups.items():
+            phases = {"sensory": self.sensory_phases, "inverse": self.inverse_phases}.get(role)
+            if phases is None:
+                raise ValueError(f"GatewayConfig.phase_groups: role {role!r} must be 'sensory' or 'inverse'")
+            if phase not in phases:
+                raise ValueError(f"GatewayConfig.phase_groups: {role} does not fire at phase {phase} "
+                                 f"(its phases are {phases}); group {group!r} would never fire")  # fmt: skip
 
 
 class _Stream:
@@ -131,6 +143,12 @@ class SensorGateway:
             if net.groups[g[role]].n != n:
                 raise ValueError(f"gateway: input group {g[role]!r} ({role}) must have {n} neurons, has "
                                  f"{net.groups[g[role]].n}")  # fmt: skip
+        for (role, phase), name in config.phase_groups.items():
+            if name not in net.groups or not net.groups[name].is_input:
+                raise ValueError(f"gateway: {role} at phase {phase} needs an input group {name!r} in the network")
+            if net.groups[name].n != need[role]:
+                raise ValueError(f"gateway: input group {name!r} ({role} at phase {phase}) must have {need[role]} "
+                                 f"neurons, has {net.groups[name].n}")  # fmt: skip
         for p in config.pulses:
             if p.group not in net.groups or not net.groups[p.group].is_input:
                 raise ValueError(f"gateway: pulse group {p.group!r} is not an input group of the network")
@@ -211,11 +229,13 @@ class SensorGateway:
         self.counters["scan_stale_steps"] += int((~fresh).sum())
         phase = steps % c.sensory_period
         for role, phases in (("sensory", c.sensory_phases), ("inverse", c.inverse_phases)):
-            on = np.nonzero(fresh & np.isin(phase, phases))[0]
-            for scan in np.unique(k[on]).tolist():
-                offs = on[k[on] == scan]
-                ids = self._encoded[int(idx[scan])][role]
-                emit(g[role], np.repeat(offs, len(ids)), np.tile(ids, len(offs)))
+            for ph in phases:
+                on = np.nonzero(fresh & (phase == ph))[0]
+                group = c.phase_groups.get((role, ph), g[role])
+                for scan in np.unique(k[on]).tolist():
+                    offs = on[k[on] == scan]
+                    ids = self._encoded[int(idx[scan])][role]
+                    emit(group, np.repeat(offs, len(ids)), np.tile(ids, len(offs)))
         # the active place cell at its phase
         on = np.nonzero(steps % c.place_period == c.place_phase)[0]
         if len(on):

@@ -36,12 +36,12 @@ def gateway_config(p: SlamParams, steps: int, initial_heading: float = 0.0, init
         speed_unit=p.hd_step,
         place_period=PERIOD,
         place_phase=PHASE_PLACE,
-        # sensory and inverse spikes are read at phase 2 (likelihood leaves, with the map read-out) and at
-        # phase 3 (border leaves; free-space border cells read the inverse neurons); no map spike arrives
-        # at a likelihood leaf at phase 3, so those spikes cannot be matched there
+        # the view is read at phase 2 (likelihood leaves, with the map read-out) and at phase 3 (border
+        # leaves; free-space border cells read the inverse neurons), each phase by its own input neurons
         sensory_period=PERIOD,
         sensory_phases=((PHASE_PLACE + 1) % PERIOD, PHASE_BORDER),
         inverse_phases=((PHASE_PLACE + 1) % PERIOD, PHASE_BORDER),
+        phase_groups={("sensory", PHASE_BORDER): "sensory_rft", ("inverse", PHASE_BORDER): "inverse_rft"},
         pulses=(
             Pulse("hd_init", initial_bump(p, initial_heading), 1, init_steps),
             Pulse("bi_enable", (0,), correct_after + 1, steps),

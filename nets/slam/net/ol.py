@@ -5,7 +5,7 @@ coincide: map neuron (k = h + j - 6, l) and sensory neuron (j, l); and one leaf 
 class: free map neuron k with all three inverse neurons of bin j (the camera sees nothing within range),
 a 4-way coincidence of half weights. Map neurons fire at phase 1 when read out by the place cell
 (arriving at phase 2) and at phases 0 and 3 when learning (arriving at phases 1 and 0); the gateway
-drives sensory and inverse neurons only at phases 2 and 3, so only read-out spikes can ever be matched.
+drives these sensory and inverse neurons only at phase 2, so only read-out spikes can ever be matched.
 A sum tree feeds ``acc``, a leaky integrator dendrite that never spikes (so it never resets): its voltage
 is the match count averaged over ~``4096 / dv`` steps. The memoryless soma adds the shared dither
 (clock.py) and fires when the sum crosses its threshold, so its rate is a linear function of the

@@ -46,8 +46,11 @@ def border_neuron(p: SlamParams) -> Neuron:
 
 def add_rft(net: Network, p: SlamParams) -> None:
     F, L, N = p.n_bins, p.n_levels, p.n_hd
-    net.input("sensory", F * L)
-    net.input("inverse", F * L)
+    # the view twice: "sensory"/"inverse" fire at phase 2 (read by the likelihood leaves, OL), their copies
+    # "sensory_rft"/"inverse_rft" at phase 3 (read by the border cells): each spike reaches only synapses that
+    # can use it, which halves the synaptic events of the view (gateway_config's phase_groups)
+    for g in ("sensory", "inverse", "sensory_rft", "inverse_rft"):
+        net.input(g, F * L)
     net.input("place", p.n_places)
     net.group("border", N * L, border_neuron(p))  # neuron index k * L + l
     net.group("border_free", N, border_neuron(p))  # direction k: nothing within the mapped range
@@ -57,14 +60,14 @@ def add_rft(net: Network, p: SlamParams) -> None:
         hd_cell = (k - j + F // 2) % N
         net.connect("hd", ("border", f"c{j}"), w=p.leaf_w, kind="edges", pre=hd_cell.ravel(),
                     post=(k * L + l).ravel(), name=f"hd->border.c{j}")  # fmt: skip
-        net.connect("sensory", ("border", f"c{j}"), w=p.leaf_w, kind="edges", pre=(j * L + l).ravel(),
+        net.connect("sensory_rft", ("border", f"c{j}"), w=p.leaf_w, kind="edges", pre=(j * L + l).ravel(),
                     post=(k * L + l).ravel(), name=f"sensory->border.c{j}")  # fmt: skip
         # a free bin fires all three of its inverse neurons (a wall at level l fires only the other two):
         # the free leaf is a 4-way coincidence of half weights, HD cell and the bin's three inverse neurons
         kk = np.arange(N)
         net.connect("hd", ("border_free", f"c{j}"), w=half, kind="edges", pre=(kk - j + F // 2) % N, post=kk,
                     name=f"hd->border_free.c{j}")  # fmt: skip
-        net.connect("inverse", ("border_free", f"c{j}"), w=half, kind="edges",
+        net.connect("inverse_rft", ("border_free", f"c{j}"), w=half, kind="edges",
                     pre=np.repeat(j * L + np.arange(L), N), post=np.tile(kk, L),
                     name=f"inverse->border_free.c{j}")  # fmt: skip
     delay = (PHASE_BORDER - PHASE_PLACE) % 4  # the place spike at phase 1 opens the gate at phase 3
