@@ -19,6 +19,8 @@ import numpy as np
 from ..flat import Flat, P
 from ..mapping import Mapping, tile_xy
 from ..model import fixedpoint as fx
+from ..model.compartment import STACK_V, THR_PASS_V
+from ..model.dendrite import AND
 from ..packet import Packet, PacketError
 from . import kernel as K
 
@@ -62,10 +64,15 @@ class CoreBatch:
             has = prm[row] >= 0
             prm[row, has] = lut[prm[row, has]]
         self.prm = np.ascontiguousarray(prm.T)  # (n, rows): one compartment's parameters are adjacent
-        # the compact config of the point-neuron fast path; C_GENERAL marks tree members and noisy compartments
+        # the compact config of the fast paths (kernel.C_*): point neurons, leaves, and the rest (_general)
         general = (prm[P["child_a"]] >= 0) | (prm[P["is_root"]] == 0) | (prm[P["noise_target"]] != 0)
+        leaf = (prm[P["child_a"]] < 0) & (prm[P["is_root"]] == 0) & (prm[P["noise_target"]] == 0)
+        leaf &= prm[P["join_op"]] != AND  # an AND without children never spikes: _general knows that
+        leaf_kind = np.where(prm[P["thr_mode"]] == THR_PASS_V, K.C_LEAF_PASS,
+                             np.where(prm[P["stack_out"]] == STACK_V, K.C_LEAF_V, K.C_LEAF_U))  # fmt: skip
+        path = np.where(leaf, leaf_kind, np.where(general, K.C_TREE, K.C_POINT))
         self.cfg = np.ascontiguousarray(
-            np.stack([prm[P[k]] for k in ("du", "dv", "vth", "bias", "refract", "vmin", "vmax")] + [general], 1),
+            np.stack([prm[P[k]] for k in ("du", "dv", "vth", "bias", "refract", "vmin", "vmax")] + [path], 1),
             dtype=np.int64,
         )
         sizes = [len(mapping.cores_gids[c]) for c in cores]

@@ -54,8 +54,11 @@ def _bits(seed, stream, gid, step, nbits):
     return np.int64(z >> np.uint64(64 - nbits))
 
 
-# rows of the compact per-compartment config ``cfg`` (n, 8): what the fast path of a point neuron reads
+# rows of the compact per-compartment config ``cfg`` (n, 8): what the fast paths of point neurons and
+# leaves read. C_GENERAL says which path: a point neuron, a leaf (pushing u, v, or v when it passes the
+# threshold), or any other tree member or noisy compartment (_general, on the full ``prm`` rows)
 C_DU, C_DV, C_VTH, C_BIAS, C_REF, C_VMIN, C_VMAX, C_GENERAL = range(8)
+C_POINT, C_TREE, C_LEAF_U, C_LEAF_V, C_LEAF_PASS = range(5)
 
 
 @njit(cache=True, inline="always")
@@ -177,7 +180,42 @@ def step(
             if q != 0:
                 q = _wrap(q, fx.Q_BITS)
                 qrow[i] = 0
-            if cfg[i, C_GENERAL] != 0:
+            g = cfg[i, C_GENERAL]
+            if g >= C_LEAF_U:
+                # a leaf (dendrite without children or noise, no AND join): most of a tree's updates, on
+                # the compact config; the same arithmetic as _general with J = 0
+                ui, vi, ri = u[i], v[i], ref[i]
+                if ui == 0 and vi == 0 and ri == 0 and q == 0 and cfg[i, C_BIAS] == 0:
+                    val[i] = 0
+                    spk[i] = False
+                    if lv != LIVE_ALWAYS:
+                        live[i] = LIVE_NO
+                    continue
+                ui = _wrap(_decay(ui, cfg[i, C_DU]) + q, fx.U_BITS)
+                vi = min(max(_decay(vi, cfg[i, C_DV]) + ui + cfg[i, C_BIAS], cfg[i, C_VMIN]), cfg[i, C_VMAX])
+                if ri > 0:
+                    vi = 0
+                theta = vi > cfg[i, C_VTH]
+                if g == C_LEAF_PASS:
+                    vl = vi if theta else 0
+                else:
+                    vl = vi if g == C_LEAF_V else ui
+                    if theta:
+                        vi = 0
+                        ri = cfg[i, C_REF]
+                ri = max(ri - 1, 0)
+                val[i] = vl
+                spk[i] = theta
+                if vl != 0 or theta:
+                    poke[parent[i]] = t
+                u[i] = ui
+                v[i] = vi
+                ref[i] = ri
+                if lv != LIVE_ALWAYS:
+                    live[i] = LIVE_YES if (ui != 0 or vi != 0 or ri != 0) else LIVE_NO
+                active += 1
+                continue
+            if g == C_TREE:
                 a = prm[i, _CA]
                 b = prm[i, _CB]
                 has_a = a >= 0
@@ -355,13 +393,16 @@ def learn_traces(
 
 
 @njit(cache=True, inline="always")
-def _uk(t, t_epoch, k):
-    return 1 if (t // t_epoch) % (1 << k) == 0 else 0
+def _uk(ep, k):
+    """u_k at epoch index ``ep`` (t // tEpoch >= 0): 1 every 2^k epochs. A mask, not a modulo: this runs for
+    every row of every plastic synapse at every epoch, and a division there cost more than the rest."""
+    return 1 if ep & ((1 << k) - 1) == 0 else 0
 
 
 @njit(cache=True, inline="always")
-def _accumulate(table, r0, r1, z, t, t_epoch, xsl, ysl, x0, tx, y0, ty, xhist, yhist, w, d, tag):
-    """Rows r0..r1 of ``table`` (one rule) for one synapse; mirrors model.learning_rule.accumulate."""
+def _accumulate(table, r0, r1, z, ep, t_epoch, xsl, ysl, x0, tx, y0, ty, xhist, yhist, w, d, tag):
+    """Rows r0..r1 of ``table`` (one rule) for one synapse at epoch index ``ep``; mirrors
+    model.learning_rule.accumulate."""
     acc = z << 7
     for r in range(r0, r1):
         dep = table[r, 0]
@@ -372,7 +413,7 @@ def _accumulate(table, r0, r1, z, t, t_epoch, xsl, ysl, x0, tx, y0, ty, xhist, y
             dv = y0[ysl]
             ti = ty[ysl]
         else:
-            dv = _uk(t, t_epoch, table[r, 1])
+            dv = _uk(ep, table[r, 1])
             ti = t_epoch
         if dv == 0:
             continue
@@ -384,7 +425,7 @@ def _accumulate(table, r0, r1, z, t, t_epoch, xsl, ysl, x0, tx, y0, ty, xhist, y
                 continue
             c = table[r, 5 + 3 * f]
             if vc == 11:  # a u_k factor: const holds k
-                m *= _uk(t, t_epoch, c)
+                m *= _uk(ep, c)
                 wsum += 1
                 continue
             if vc <= 2:
@@ -425,7 +466,10 @@ def _accumulate(table, r0, r1, z, t, t_epoch, xsl, ysl, x0, tx, y0, ty, xhist, y
 @njit(cache=True, inline="always")
 def _requantize(acc, log2_step, lo, hi, stochastic, seed, stream, sgid, t):
     step = 1 << log2_step
-    r = _bits(seed, stream, sgid, t, 7 + log2_step) if stochastic else 0
+    # an exact multiple of the step (no rule term applied, the usual case) rounds to itself whatever the
+    # draw r < 2^(7 + log2_step): skip the hash
+    exact = (acc & ((1 << (7 + log2_step)) - 1)) == 0
+    r = _bits(seed, stream, sgid, t, 7 + log2_step) if stochastic and not exact else 0
     z = ((acc + r) >> (7 + log2_step)) * step
     return min(max(z, lo), hi)
 
@@ -478,13 +522,14 @@ def learn_epoch(
         d0 = np.int64(s_delay[s])
         g0 = np.int64(s_tag[s]) if s_tag.shape[0] else np.int64(0)
         te = epoch[sp]
+        ep = t // te
         for tgt in range(3):
             a = rule_ptr[sp, tgt]
             b = rule_ptr[sp, tgt + 1]
             if a == b:
                 continue
             z = w0 if tgt == 0 else (d0 if tgt == 1 else g0)
-            acc = _accumulate(rules, a, b, z, t, te, xsl, ysl, x0, tx, y0, ty, xhist, yhist, w0, d0, g0)
+            acc = _accumulate(rules, a, b, z, ep, te, xsl, ysl, x0, tx, y0, ty, xhist, yhist, w0, d0, g0)
             stream = rng.STREAM_SYNAPSE * 16 + tgt
             if tgt == 0:
                 nw = _requantize(acc, wq[sp, 0], wq[sp, 1], wq[sp, 2], stoch[sp], seed, stream, ls_gid[j], t)
