@@ -84,6 +84,9 @@ class CoreBatch:
         for row in (P["child_a"], P["child_b"]):
             has = prm[row] >= 0
             self.parent[prm[row, has]] = np.nonzero(has)[0]
+        child = np.nonzero(self.parent >= 0)[0]
+        if (self.parent[child] <= child).any():  # the kernel's scan relies on it (the mapper's step order)
+            raise AssertionError("batch: a parent compartment precedes its child in step order")
         self.poke = np.full(n, -1, np.int64)
 
         # input-axon space of the batch: the cores' axon tables back to back
@@ -158,6 +161,14 @@ class CoreBatch:
         self.v = np.zeros(n, np.int64)
         self.ref = np.zeros(n, np.int64)
         self.Q = np.zeros((self.max_delay + 1, n), np.int64)
+        # the kernel's bitmaps (64 compartments a word): who to visit next step, who has input per delay slot,
+        # who was poked by a child this step; compartments that may change every step are always visited
+        words = (n + 63) // 64
+        self.qmask = np.zeros((self.max_delay + 1, words), np.uint64)
+        self.pokem = np.zeros(words, np.uint64)
+        always_at = np.nonzero(self.live == K.LIVE_ALWAYS)[0]
+        self.visit = np.zeros(words, np.uint64)
+        np.bitwise_or.at(self.visit, always_at >> 6, np.left_shift(np.uint64(1), (always_at & 63).astype(np.uint64)))
         self.val = np.zeros(n, np.int64)
         self.spk = np.zeros(n, np.bool_)
         self.spk_buf = np.zeros(n, np.int64)
@@ -170,7 +181,7 @@ class CoreBatch:
             self.loop_buf, self.loop_n, self.ax_ptr, self.s_post, self.s_wact, self.s_delay, self.cfg, self.prm,
             self.gids, self.live, self.parent, self.poke, self.core_ptr, self.u, self.v, self.ref, self.Q, self.val,
             self.spk, self.spk_buf, self.fired_t, self.counters, self.cx_core, self.out_ptr, self.out_slot,
-            self.out_axon, self.slot_ptr, self.out_buf, self.route_cost,
+            self.out_axon, self.slot_ptr, self.out_buf, self.route_cost, self.visit, self.qmask, self.pokem,
         )  # fmt: skip
 
     # ------------------------------------------------------------------ blocks of steps

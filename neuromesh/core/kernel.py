@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from numba.cpython.unsafe.numbers import trailing_zeros
 
 from ..flat import P
 from ..model import fixedpoint as fx
@@ -61,14 +62,25 @@ C_DU, C_DV, C_VTH, C_BIAS, C_REF, C_VMIN, C_VMAX, C_GENERAL = range(8)
 C_POINT, C_TREE, C_LEAF_U, C_LEAF_V, C_LEAF_PASS = range(5)
 
 
+_ONE = np.uint64(1)
+
+
 @njit(cache=True, inline="always")
-def _deliver(t, axons, n, ax_ptr, s_post, s_wact, s_delay, Q, cnt, cx_core):
+def _bit(i):
+    return _ONE << np.uint64(i & 63)
+
+
+@njit(cache=True, inline="always")
+def _deliver(t, axons, n, ax_ptr, s_post, s_wact, s_delay, Q, qmask, cnt, cx_core):
+    """Add the events of ``axons`` into the delay ring and mark their targets in the slot's bitmap."""
     D = Q.shape[0]
     for i in range(n):
         a = axons[i]
         for s in range(ax_ptr[a], ax_ptr[a + 1]):
             p = s_post[s]
-            Q[(t + s_delay[s]) % D, p] += s_wact[s]
+            slot = (t + s_delay[s]) % D
+            Q[slot, p] += s_wact[s]
+            qmask[slot, p >> 6] |= _bit(p)
             cnt[cx_core[p], CNT_SYN_EVENTS] += 1
 
 
@@ -150,37 +162,47 @@ LIVE_NO, LIVE_YES, LIVE_ALWAYS = 0, 1, 2
 def step(
     t, seed, axons, n_axons, loop_buf, loop_n, ax_ptr, s_post, s_wact, s_delay, cfg, prm, gid, live, parent, poke,
     core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, out_ptr, out_slot, out_axon, slot_ptr, out_buf,
-    route_cost,
+    route_cost, visit, qmask, pokem,
 ):  # fmt: skip
     """One step of a batch: deliver, update in index order (children before parents), route. Returns the
     number of somas fired (local indices in spk_buf). Events for cores of this batch are left in loop_buf
     for the next step's delivery (loop_n[0] of them); the rest are grouped per destination slot in out_buf.
 
-    Event-driven: ``live`` (one byte per compartment) says whether a compartment holds state, or may
-    change every step (noisy or biased ones: LIVE_ALWAYS). A child that pushes a value or a spike marks
-    its parent in ``poke`` for this step. A compartment that is not live, has no input and was not poked is
-    exactly at rest (u = v = ref = 0, nothing from its children), so it is skipped after reading three
-    values; it counts as an inactive update. A skipped child clears what it pushed last step.
+    Event-driven: a compartment is updated only when it holds state (``live``, one byte each; noisy or
+    biased ones may change every step: LIVE_ALWAYS), has input this step, was poked by a child, or must
+    clear what it pushed last step. Bitmaps (64 compartments a word) say which: ``visit`` (kept from the
+    last step), ``qmask`` (per delay slot, set on delivery) and ``pokem`` (set by children, whose parents
+    always come later in index order). The scan walks their set bits in index order, so the
+    compartments at rest cost nothing, not even a branch; each counts as an inactive update.
     """
-    _deliver(t, axons, n_axons, ax_ptr, s_post, s_wact, s_delay, Q, cnt, cx_core)
-    _deliver(t, loop_buf, loop_n[0], ax_ptr, s_post, s_wact, s_delay, Q, cnt, cx_core)
-    qrow = Q[t % Q.shape[0]]
-    n_spk = 0
+    _deliver(t, axons, n_axons, ax_ptr, s_post, s_wact, s_delay, Q, qmask, cnt, cx_core)
+    _deliver(t, loop_buf, loop_n[0], ax_ptr, s_post, s_wact, s_delay, Q, qmask, cnt, cx_core)
+    sl = t % Q.shape[0]
+    qrow = Q[sl]
+    qm = qmask[sl]
     for k in range(core_ptr.shape[0] - 1):
-        active = 0
-        fired_k = 0
-        for i in range(core_ptr[k], core_ptr[k + 1]):
+        cnt[k, CNT_INACTIVE] += core_ptr[k + 1] - core_ptr[k]
+    n_spk = 0
+    for wi in range(visit.shape[0]):
+        m = visit[wi] | qm[wi] | pokem[wi]
+        qm[wi] = 0
+        pokem[wi] = 0
+        keep = np.uint64(0)
+        while m != 0:
+            i = wi * 64 + np.int64(trailing_zeros(m))
+            m &= m - _ONE
             lv = live[i]
             q = qrow[i]
             if lv == LIVE_NO and q == 0 and poke[i] != t:
-                if spk[i] or val[i] != 0:
-                    val[i] = 0
-                    spk[i] = False
+                val[i] = 0
+                spk[i] = False
                 continue
             if q != 0:
                 q = _wrap(q, fx.Q_BITS)
                 qrow[i] = 0
             g = cfg[i, C_GENERAL]
+            pk = -1  # the parent this update pokes
+            f = 0
             if g >= C_LEAF_U:
                 # a leaf (dendrite without children or noise, no AND join): most of a tree's updates, on
                 # the compact config; the same arithmetic as _general with J = 0
@@ -190,6 +212,8 @@ def step(
                     spk[i] = False
                     if lv != LIVE_ALWAYS:
                         live[i] = LIVE_NO
+                    else:
+                        keep |= _bit(i)
                     continue
                 ui = _wrap(_decay(ui, cfg[i, C_DU]) + q, fx.U_BITS)
                 vi = min(max(_decay(vi, cfg[i, C_DV]) + ui + cfg[i, C_BIAS], cfg[i, C_VMIN]), cfg[i, C_VMAX])
@@ -207,15 +231,8 @@ def step(
                 val[i] = vl
                 spk[i] = theta
                 if vl != 0 or theta:
-                    poke[parent[i]] = t
-                u[i] = ui
-                v[i] = vi
-                ref[i] = ri
-                if lv != LIVE_ALWAYS:
-                    live[i] = LIVE_YES if (ui != 0 or vi != 0 or ri != 0) else LIVE_NO
-                active += 1
-                continue
-            if g == C_TREE:
+                    pk = parent[i]
+            elif g == C_TREE:
                 a = prm[i, _CA]
                 b = prm[i, _CB]
                 has_a = a >= 0
@@ -236,33 +253,39 @@ def step(
                 val[i] = vl
                 spk[i] = sp
                 if (vl != 0 or sp) and parent[i] >= 0:
-                    poke[parent[i]] = t
+                    pk = parent[i]
                 if f < 0:
                     if lv != LIVE_ALWAYS:
                         live[i] = LIVE_NO
+                    else:
+                        keep |= _bit(i)
                     continue
-                u[i] = ui
-                v[i] = vi
-                ref[i] = ri
-                if lv != LIVE_ALWAYS:
-                    live[i] = LIVE_YES if (ui != 0 or vi != 0 or ri != 0) else LIVE_NO
             else:
                 ui, vi, ri, f = _point(u[i], v[i], ref[i], q, cfg[i, C_DU], cfg[i, C_DV], cfg[i, C_BIAS],
                                        cfg[i, C_VTH], cfg[i, C_REF], cfg[i, C_VMIN], cfg[i, C_VMAX])  # fmt: skip
-                u[i] = ui
-                v[i] = vi
-                ref[i] = ri
-                if lv != LIVE_ALWAYS:
-                    live[i] = LIVE_YES if (ui != 0 or vi != 0 or ri != 0) else LIVE_NO
-            active += 1
+            u[i] = ui
+            v[i] = vi
+            ref[i] = ri
+            if lv != LIVE_ALWAYS:
+                lv = LIVE_YES if (ui != 0 or vi != 0 or ri != 0) else LIVE_NO
+                live[i] = lv
+            if pk >= 0:
+                poke[pk] = t
+                if pk >> 6 == wi:
+                    m |= _bit(pk)
+                else:
+                    pokem[pk >> 6] |= _bit(pk)
+            if lv != LIVE_NO or val[i] != 0 or spk[i]:
+                keep |= _bit(i)
+            k = cx_core[i]
+            cnt[k, CNT_ACTIVE] += 1
+            cnt[k, CNT_INACTIVE] -= 1
             if f == 1:
                 spk_buf[n_spk] = i
                 fired_t[i] = t
                 n_spk += 1
-                fired_k += 1
-        cnt[k, CNT_ACTIVE] += active
-        cnt[k, CNT_INACTIVE] += core_ptr[k + 1] - core_ptr[k] - active
-        cnt[k, CNT_SPIKES] += fired_k
+                cnt[k, CNT_SPIKES] += 1
+        visit[wi] = keep
     for j in range(n_spk):  # what the fired somas' messages cost on the mesh (route_cost: per soma)
         i = spk_buf[j]
         k = cx_core[i]
