@@ -127,6 +127,8 @@ def _state(b):
         (Packet(3, 1, ((0, np.array([0], np.uint32)),)), r"carries step 3, but step 2 needs step 1"),
         (Packet(1, 1, ((5, np.array([0], np.uint32)),)), r"names core 5, not in \[0\]"),
         (Packet(1, 1, ((0, np.array([1, 9], np.uint32)),)), r"axon 9 unknown at core 0 \(it has 2 input axons\)"),
+        # an in-process packet (int64) with a negative axon, after a good entry in the same packet
+        (Packet(1, 1, ((0, np.array([1], np.int64)), (0, np.array([0, -1], np.int64)))), r"axon -1 unknown at core 0"),
     ],
 )
 def test_bad_packets_leave_the_core_untouched(packet, msg):

@@ -91,6 +91,7 @@ class CoreBatch:
 
         # input-axon space of the batch: the cores' axon tables back to back
         n_ax = np.array([len(mapping.in_axons[c]) for c in cores], np.int64)
+        self.ax_core = np.repeat(np.arange(len(cores)), n_ax).astype(np.int64)  # batch axon -> its core's index
         self.n_axons = dict(zip(cores, n_ax.tolist(), strict=True))
         self.axon_base = dict(zip(cores, (np.cumsum(n_ax) - n_ax).tolist(), strict=True))
         core_pos = {c: i for i, c in enumerate(cores)}
@@ -182,6 +183,7 @@ class CoreBatch:
             self.gids, self.live, self.parent, self.poke, self.core_ptr, self.u, self.v, self.ref, self.Q, self.val,
             self.spk, self.spk_buf, self.fired_t, self.counters, self.cx_core, self.out_ptr, self.out_slot,
             self.out_axon, self.slot_ptr, self.out_buf, self.route_cost, self.visit, self.qmask, self.pokem,
+            self.ax_core,
         )  # fmt: skip
 
     # ------------------------------------------------------------------ blocks of steps
@@ -221,7 +223,8 @@ class CoreBatch:
     def check(self, t: int, packets: Sequence[Packet]) -> np.ndarray:
         """Validate the inbound packets of step t; return their batch axon ids (nothing is modified).
 
-        Vectorised over all entries: a step's packets are checked with a handful of numpy calls."""
+        One compiled pass over all entries (kernel.translate_axons); Python only gathers the arrays and,
+        for a bad packet, words the error."""
         entries, src = [], []
         for p in packets:
             if p.step != t - 1:
@@ -230,25 +233,22 @@ class CoreBatch:
             src.extend([p.src] * len(p.spikes))
         if not entries:
             return _EMPTY
-        cores = np.fromiter((c for c, _ in entries), np.int64, len(entries))
-        lens = np.fromiter((len(a) for _, a in entries), np.int64, len(entries))
-        known = (cores >= 0) & (cores < len(self._base_lut))
-        known[known] = self._base_lut[cores[known]] >= 0
-        if not known.all():
-            i = int(np.argmin(known))
+        cores = np.array([c for c, _ in entries], np.int64)
+        lens = np.array([len(a) for _, a in entries], np.int64)
+        ax = np.concatenate([a for _, a in entries]) if len(entries) > 1 else entries[0][1]
+        out = np.empty(len(ax), np.int64)
+        bad = K.translate_axons(cores, lens, ax, self._base_lut, self._nax_lut, out)
+        if bad >= 0:
+            i, c = bad // 2, int(cores[bad // 2])
+            if bad % 2 == 0:
+                raise PacketError(f"packet from actor {src[i]} (step {t - 1}) names core {c}, not in {self.cores}")
+            a = np.asarray(entries[i][1], np.int64)
+            wrong = int(a[(a < 0) | (a >= self.n_axons[c])][0])
             raise PacketError(
-                f"packet from actor {src[i]} (step {t - 1}) names core {int(cores[i])}, not in {self.cores}"
-            )
-        ax = np.concatenate([a for _, a in entries]).astype(np.int64)
-        over = ax >= np.repeat(self._nax_lut[cores], lens)
-        if over.any():
-            i = int(np.searchsorted(np.cumsum(lens), np.argmax(over), side="right"))
-            c = int(cores[i])
-            raise PacketError(
-                f"packet from actor {src[i]} (step {t - 1}): axon {int(ax[np.argmax(over)])} unknown at core {c} "
+                f"packet from actor {src[i]} (step {t - 1}): axon {wrong} unknown at core {c} "
                 f"(it has {self.n_axons[c]} input axons)"
             )
-        return ax + np.repeat(self._base_lut[cores], lens)
+        return out
 
     def step(self, t: int, packets: Sequence[Packet] = ()) -> list[tuple[int, np.ndarray]]:
         axons = self.check(t, packets) if packets else _EMPTY
@@ -259,8 +259,9 @@ class CoreBatch:
             self._learning.step(t, delivered)
         if not self.dst_cores:
             return []
-        sp = self.slot_ptr
-        return [(c, self.out_buf[sp[k] : sp[k + 1]].copy()) for k, c in enumerate(self.dst_cores)]
+        sp = self.slot_ptr.tolist()
+        out = self.out_buf[: sp[-1]].copy()  # one copy; the packets hold views of it
+        return [(c, out[sp[k] : sp[k + 1]]) for k, c in enumerate(self.dst_cores)]
 
     # ------------------------------------------------------------------ views for probes
     @property

@@ -71,8 +71,9 @@ def _bit(i):
 
 
 @njit(cache=True, inline="always")
-def _deliver(t, axons, n, ax_ptr, s_post, s_wact, s_delay, Q, qmask, cnt, cx_core):
-    """Add the events of ``axons`` into the delay ring and mark their targets in the slot's bitmap."""
+def _deliver(t, axons, n, ax_ptr, s_post, s_wact, s_delay, Q, qmask, cnt, ax_core):
+    """Add the events of ``axons`` into the delay ring and mark their targets in the slot's bitmap.
+    An axon's synapses all live on its core (``ax_core``), so the events are counted per axon."""
     D = Q.shape[0]
     for i in range(n):
         a = axons[i]
@@ -81,7 +82,7 @@ def _deliver(t, axons, n, ax_ptr, s_post, s_wact, s_delay, Q, qmask, cnt, cx_cor
             slot = (t + s_delay[s]) % D
             Q[slot, p] += s_wact[s]
             qmask[slot, p >> 6] |= _bit(p)
-            cnt[cx_core[p], CNT_SYN_EVENTS] += 1
+        cnt[ax_core[a], CNT_SYN_EVENTS] += ax_ptr[a + 1] - ax_ptr[a]
 
 
 # The per-compartment helpers take and return scalars only: passing arrays into a numba function costs
@@ -162,7 +163,7 @@ LIVE_NO, LIVE_YES, LIVE_ALWAYS = 0, 1, 2
 def step(
     t, seed, axons, n_axons, loop_buf, loop_n, ax_ptr, s_post, s_wact, s_delay, cfg, prm, gid, live, parent, poke,
     core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, out_ptr, out_slot, out_axon, slot_ptr, out_buf,
-    route_cost, visit, qmask, pokem,
+    route_cost, visit, qmask, pokem, ax_core,
 ):  # fmt: skip
     """One step of a batch: deliver, update in index order (children before parents), route. Returns the
     number of somas fired (local indices in spk_buf). Events for cores of this batch are left in loop_buf
@@ -175,8 +176,8 @@ def step(
     always come later in index order). The scan walks their set bits in index order, so the
     compartments at rest cost nothing, not even a branch; each counts as an inactive update.
     """
-    _deliver(t, axons, n_axons, ax_ptr, s_post, s_wact, s_delay, Q, qmask, cnt, cx_core)
-    _deliver(t, loop_buf, loop_n[0], ax_ptr, s_post, s_wact, s_delay, Q, qmask, cnt, cx_core)
+    _deliver(t, axons, n_axons, ax_ptr, s_post, s_wact, s_delay, Q, qmask, cnt, ax_core)
+    _deliver(t, loop_buf, loop_n[0], ax_ptr, s_post, s_wact, s_delay, Q, qmask, cnt, ax_core)
     sl = t % Q.shape[0]
     qrow = Q[sl]
     qm = qmask[sl]
@@ -294,6 +295,27 @@ def step(
         cnt[k, CNT_HOPS_NS] += route_cost[i, 2]
     loop_n[0] = route_events(spk_buf, n_spk, out_ptr, out_slot, out_axon, slot_ptr, out_buf, loop_buf)
     return n_spk
+
+
+@njit(cache=True)
+def translate_axons(cores, lens, ax, base_lut, nax_lut, out):
+    """Inbound packet entries (core ``cores[e]``, ``lens[e]`` axons of ``ax`` each) -> batch axon ids in
+    ``out``. Returns -1, or 2 e for the first entry naming a core not in the batch, or 2 e + 1 for one
+    holding an axon id outside its core's axons (``out`` is then unusable; nothing else was touched)."""
+    j = 0
+    for e in range(cores.shape[0]):
+        c = cores[e]
+        if c < 0 or c >= base_lut.shape[0] or base_lut[c] < 0:
+            return 2 * e
+        base = base_lut[c]
+        n = nax_lut[c]
+        for _ in range(lens[e]):
+            a = np.int64(ax[j])
+            if a < 0 or a >= n:
+                return 2 * e + 1
+            out[j] = base + a
+            j += 1
+    return -1
 
 
 @njit(cache=True)
