@@ -80,8 +80,10 @@ def _deliver(t, axons, n, ax_ptr, s_post, s_wact, s_delay, Q, qmask, cnt, ax_cor
         for s in range(ax_ptr[a], ax_ptr[a + 1]):
             p = s_post[s]
             slot = (t + s_delay[s]) % D
-            Q[slot, p] += s_wact[s]
-            qmask[slot, p >> 6] |= _bit(p)
+            q = Q[slot, p]
+            Q[slot, p] = q + s_wact[s]
+            if q == 0:  # the first event since the slot was cleared (any non-zero sum passed through here)
+                qmask[slot, p >> 6] |= _bit(p)
         cnt[ax_core[a], CNT_SYN_EVENTS] += ax_ptr[a + 1] - ax_ptr[a]
 
 
