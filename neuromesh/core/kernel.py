@@ -1,10 +1,11 @@
 """The compiled per-step kernels of a batch of co-located cores (numba).
 
 These loops are the engine's hot path. They are written as plain scalar loops because that is what
-makes the step event-driven: a compartment with no state, no input and no bias is skipped after one
-comparison (counted as an *inactive* update, as Loihi's energy model does), and a step with few
-spikes touches few synapses. The arithmetic itself comes from ``neuromesh.model`` (compiled here), so
-this module only orchestrates: deliver, update children before parents, route, learn.
+makes the step event-driven: a compartment with no state, no input and no bias is never visited (the
+step walks bitmaps of the compartments that can change; each one at rest is counted as an *inactive*
+update, as Loihi's energy model does), and a step with few spikes touches few synapses. The
+arithmetic itself comes from ``neuromesh.model`` (compiled here), so this module only orchestrates:
+deliver, update children before parents, route, learn.
 
 Step order inside one step t (loihi-model.md §8.5):
   1. deliver the axon events of step t-1 (and external input for t) into the delay ring:
