@@ -105,9 +105,20 @@ def test_one_turn_learns_the_polar_profile():
     # one class per direction: the competition
     wk = w.reshape(N, L)
     assert ((wk > P.map_vth).sum(axis=1) <= 1).mean() >= 0.95
-    # the free-space class: learned where nothing is within range, never beside a level of the same direction
+    # the free-space class is never learned beside a level of the same direction, nor on these walls
     free = run.result["place->map_free:w"].values[-1] > P.map_vth
     assert not (free & (wk > P.map_vth).any(axis=1)).any()
-    if (~mappable).sum() >= 5:
-        assert free[~mappable].mean() >= 0.8, f"{free[~mappable].mean():.2f} of free directions learned as free"
     assert free[mappable].mean() <= 0.1
+
+
+def test_one_turn_learns_free_space_in_the_gaps():
+    # environment 3: two objects, and most directions see nothing within the mapped range
+    env = load_environment("3")
+    sim = SimConfig(duration=9.5, omega=0.8, odometry=OdometryConfig(scale=0.0, bias_walk=0.0, noise=0.0))
+    run = run_slam("3", 0, 9.5, sim=sim, visual=False)
+    near = env.polar_profile(0, np.radians(np.arange(0, 360, 0.25))).reshape(N, 20).min(axis=1)
+    in_range = near < P.bins.level_edges[-1]
+    free = run.result["place->map_free:w"].values[-1] > P.map_vth
+    assert (~in_range).sum() > 30
+    assert free[~in_range].mean() >= 0.9, f"{free[~in_range].mean():.2f} of the empty directions learned as free"
+    assert free[in_range].mean() <= 0.1
