@@ -87,7 +87,6 @@ class CoreBatch:
         child = np.nonzero(self.parent >= 0)[0]
         if (self.parent[child] <= child).any():  # the kernel's scan relies on it (the mapper's step order)
             raise AssertionError("batch: a parent compartment precedes its child in step order")
-        self.poke = np.full(n, -1, np.int64)
 
         # input-axon space of the batch: the cores' axon tables back to back
         n_ax = np.array([len(mapping.in_axons[c]) for c in cores], np.int64)
@@ -180,7 +179,7 @@ class CoreBatch:
         # step()'s arguments after (t, seed, axons, n_axons), in kernel.step's order (run_block indexes it)
         self._step_args = (
             self.loop_buf, self.loop_n, self.ax_ptr, self.s_post, self.s_wact, self.s_delay, self.cfg, self.prm,
-            self.gids, self.live, self.parent, self.poke, self.core_ptr, self.u, self.v, self.ref, self.Q, self.val,
+            self.gids, self.live, self.parent, self.core_ptr, self.u, self.v, self.ref, self.Q, self.val,
             self.spk, self.spk_buf, self.fired_t, self.counters, self.cx_core, self.out_ptr, self.out_slot,
             self.out_axon, self.slot_ptr, self.out_buf, self.route_cost, self.visit, self.qmask, self.pokem,
             self.ax_core,

@@ -164,7 +164,7 @@ LIVE_NO, LIVE_YES, LIVE_ALWAYS = 0, 1, 2
 
 @njit(cache=True)
 def step(
-    t, seed, axons, n_axons, loop_buf, loop_n, ax_ptr, s_post, s_wact, s_delay, cfg, prm, gid, live, parent, poke,
+    t, seed, axons, n_axons, loop_buf, loop_n, ax_ptr, s_post, s_wact, s_delay, cfg, prm, gid, live, parent,
     core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, out_ptr, out_slot, out_axon, slot_ptr, out_buf,
     route_cost, visit, qmask, pokem, ax_core,
 ):  # fmt: skip
@@ -188,7 +188,8 @@ def step(
         cnt[k, CNT_INACTIVE] += core_ptr[k + 1] - core_ptr[k]
     n_spk = 0
     for wi in range(visit.shape[0]):
-        m = visit[wi] | qm[wi] | pokem[wi]
+        poked = pokem[wi]  # this word's pokes: from earlier words, then from its own children below
+        m = visit[wi] | qm[wi] | poked
         qm[wi] = 0
         pokem[wi] = 0
         keep = np.uint64(0)
@@ -197,7 +198,7 @@ def step(
             m &= m - _ONE
             lv = live[i]
             q = qrow[i]
-            if lv == LIVE_NO and q == 0 and poke[i] != t:
+            if lv == LIVE_NO and q == 0 and not (poked & _bit(i)):
                 val[i] = 0
                 spk[i] = False
                 continue
@@ -274,9 +275,9 @@ def step(
                 lv = LIVE_YES if (ui != 0 or vi != 0 or ri != 0) else LIVE_NO
                 live[i] = lv
             if pk >= 0:
-                poke[pk] = t
                 if pk >> 6 == wi:
                     m |= _bit(pk)
+                    poked |= _bit(pk)
                 else:
                     pokem[pk >> 6] |= _bit(pk)
             if lv != LIVE_NO or val[i] != 0 or spk[i]:
@@ -610,7 +611,7 @@ def run_block(t0, n, seed, in_ptr, in_src, port_ptr, port_ax, ext, S, learning, 
     Identical to calling ``step`` (and the learning kernels) once per step: it is that, without Python in
     between.
     """
-    loop_buf, loop_n, spk_buf = S[0], S[1], S[19]
+    loop_buf, loop_n, spk_buf = S[0], S[1], S[18]
     n_cx = spk_buf.shape[0]
     spk_ptr[0] = 0
     for s in range(n):
