@@ -1,49 +1,82 @@
 """Spike packets: what one actor sends another for one time step (the packet is also the barrier token).
 
-Wire schema, version 1 (msgpack; documented in docs/wire.md for third-party clients):
+Wire schema, version 2 (msgpack; documented in docs/wire.md for third-party clients):
 
-    [1, step, src, [[dst_core, axons], ...]]
+    [2, step, src, cores, counts, axons]
 
-    step      int  the step in which the spikes were emitted (a sender's first packet is step 0 for an
-                   input source, step 1 for a core); the receiver integrates them at step + 1 (+ delay)
-    src       int  the sending actor's id
-    dst_core  int  the destination core id (global)
-    axons     bin  that core's input-axon ids, little-endian uint32, 4 bytes each
+    step    int  the step in which the spikes were emitted (a sender's first packet is step 0 for an
+                 input source, step 1 for a core); the receiver integrates them at step + 1 (+ delay)
+    src     int  the sending actor's id
+    cores   bin  destination core ids (global), little-endian uint32, one per entry
+    counts  bin  the number of input-axon ids of each entry, little-endian uint32
+    axons   bin  the entries' input-axon ids one entry after the other, little-endian uint32
 
-An empty list of entries is a valid packet: it says "nothing from me for this step" and releases the
-barrier. Spike ids travel as raw bytes because msgpack lists of ints are ~100x slower to pack and
-unpack (zenoh.md §4d).
+A packet with no entries is valid: it says "nothing from me for this step" and releases the barrier.
+The entries are three flat arrays rather than a list of (core, ids) pairs (version 1) so that
+building, encoding, decoding and checking a packet costs the same few array operations however many
+cores it addresses: at 16 cores per packet the per-entry version spent most of a mesh step there.
+Spike ids travel as raw bytes because msgpack lists of ints are ~100x slower (zenoh.md §4d).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Iterable
+from typing import NamedTuple
 
 import msgpack
 import numpy as np
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 _U32 = np.dtype("<u4")
+NONE = np.zeros(0, _U32)
+NONE.flags.writeable = False
 
 
 class PacketError(ValueError):
     """A packet that cannot be accepted; nothing was changed by it."""
 
 
-@dataclass(frozen=True)
-class Packet:
+class Packet(NamedTuple):
+    """One actor's spikes for another actor at one step: entry e sends ``axons[ptr[e]:ptr[e + 1]]``
+    (ptr the running sum of ``counts``) to core ``cores[e]``; all three uint32, as on the wire, so that
+    encoding and decoding convert nothing. A named tuple, not a dataclass, because every actor builds
+    one per neighbour per step and a tuple is built several times faster."""
+
     step: int
     src: int
-    spikes: tuple[tuple[int, np.ndarray], ...] = ()
+    cores: np.ndarray = NONE
+    counts: np.ndarray = NONE
+    axons: np.ndarray = NONE
+
+    @classmethod
+    def of(cls, step: int, src: int, entries: Iterable[tuple[int, np.ndarray]] = ()) -> Packet:
+        """From (core, axon ids) pairs: for tests and clients that think per core."""
+        entries = list(entries)
+        if not entries:
+            return cls(step, src)
+        return cls(step, src, np.array([c for c, _ in entries], _U32), np.array([len(a) for _, a in entries], _U32),
+                   np.concatenate([np.asarray(a, _U32) for _, a in entries]))  # fmt: skip
 
     @property
     def n_spikes(self) -> int:
-        return sum(len(a) for _, a in self.spikes)
+        return len(self.axons)
+
+    def entries(self) -> list[tuple[int, np.ndarray]]:
+        """The (core, axon ids) pairs."""
+        ends = np.cumsum(self.counts).tolist()
+        counts = self.counts.tolist()
+        return [(int(c), self.axons[e - n : e]) for c, n, e in zip(self.cores.tolist(), counts, ends, strict=True)]
 
 
-def to_wire(p: Packet):
+def to_wire(p: Packet) -> list:
     """The msgpack-ready list (used standalone and inside transport envelopes)."""
-    return [SCHEMA_VERSION, p.step, p.src, [[c, np.ascontiguousarray(a, dtype=_U32).tobytes()] for c, a in p.spikes]]
+    if not len(p.cores):
+        return [SCHEMA_VERSION, p.step, p.src, b"", b"", b""]
+    return [SCHEMA_VERSION, p.step, p.src, _bytes(p.cores), _bytes(p.counts), _bytes(p.axons)]
+
+
+def _bytes(a: np.ndarray) -> bytes:
+    return (a if a.dtype == _U32 else a.astype(_U32)).tobytes()
 
 
 def encode(p: Packet) -> bytes:
@@ -56,26 +89,34 @@ def _int(x, what: str) -> int:
     return x
 
 
+def _u32(b, what: str) -> np.ndarray:
+    if not isinstance(b, bytes):
+        raise PacketError(f"packet {what} must be uint32 bytes, got {type(b).__name__} {b!r:.40}")
+    if len(b) % 4:
+        raise PacketError(f"packet {what}: length {len(b)} bytes is not a multiple of 4")
+    return np.frombuffer(b, dtype=_U32)
+
+
 def from_wire(obj) -> Packet:
-    if not isinstance(obj, list | tuple) or len(obj) != 4:
-        raise PacketError(f"packet must be a 4-element array [version, step, src, entries], got {obj!r:.60}")
-    version, step, src, entries = obj
-    if version != SCHEMA_VERSION:
-        raise PacketError(f"packet schema version {version!r} is not supported (this build speaks {SCHEMA_VERSION})")
+    if not isinstance(obj, list | tuple) or not obj:
+        raise PacketError(f"packet must be an array [version, step, src, cores, counts, axons], got {obj!r:.60}")
+    if obj[0] != SCHEMA_VERSION:
+        raise PacketError(f"packet schema version {obj[0]!r:.20} is not supported (this build speaks {SCHEMA_VERSION})")
+    if len(obj) != 6:
+        raise PacketError(f"packet version {SCHEMA_VERSION} has 6 fields, got {len(obj)}")
+    _, step, src, cores, counts, axons = obj
     step, src = _int(step, "step"), _int(src, "src")
     if step < 0 or src < 0:
         raise PacketError(f"packet step and src must be >= 0, got step={step} src={src}")
-    if not isinstance(entries, list | tuple):
-        raise PacketError(f"packet entries must be an array, got {type(entries).__name__}")
-    spikes = []
-    for i, e in enumerate(entries):
-        if not isinstance(e, list | tuple) or len(e) != 2 or not isinstance(e[1], bytes):
-            raise PacketError(f"packet entry {i} must be [dst_core, uint32 bytes], got {e!r:.60}")
-        core = _int(e[0], f"entry {i} dst_core")
-        if len(e[1]) % 4:
-            raise PacketError(f"packet entry {i}: axon bytes length {len(e[1])} is not a multiple of 4")
-        spikes.append((core, np.frombuffer(e[1], dtype=_U32)))
-    return Packet(step, src, tuple(spikes))
+    if cores == counts == axons == b"":
+        return Packet(step, src)
+    cores, counts, axons = _u32(cores, "cores"), _u32(counts, "counts"), _u32(axons, "axons")
+    if len(cores) != len(counts):
+        raise PacketError(f"packet has {len(cores)} cores but {len(counts)} counts")
+    total = int(counts.sum(dtype=np.int64))
+    if total != len(axons):
+        raise PacketError(f"packet counts add up to {total} axon ids, but it carries {len(axons)}")
+    return Packet(step, src, cores, counts, axons)
 
 
 def decode(data: bytes) -> Packet:

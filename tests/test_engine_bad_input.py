@@ -1,5 +1,6 @@
 """Bad input gets a clear error that names the thing and the value, and changes nothing."""
 
+import msgpack
 import numpy as np
 import pytest
 
@@ -124,23 +125,30 @@ def _state(b):
 @pytest.mark.parametrize(
     "packet, msg",
     [
-        (Packet(3, 1, ((0, np.array([0], np.uint32)),)), r"carries step 3, but step 2 needs step 1"),
-        (Packet(1, 1, ((5, np.array([0], np.uint32)),)), r"names core 5, not in \[0\]"),
-        (Packet(1, 1, ((0, np.array([1, 9], np.uint32)),)), r"axon 9 unknown at core 0 \(it has 2 input axons\)"),
-        # an in-process packet (int64) with a negative axon, after a good entry in the same packet
-        (Packet(1, 1, ((0, np.array([1], np.int64)), (0, np.array([0, -1], np.int64)))), r"axon -1 unknown at core 0"),
+        (Packet.of(3, 1, ((0, np.array([0], np.uint32)),)), r"carries step 3, but step 2 needs step 1"),
+        (Packet.of(1, 1, ((5, np.array([0], np.uint32)),)), r"names core 5, not in \[0\]"),
+        (Packet.of(1, 1, ((0, np.array([1, 9], np.uint32)),)), r"axon 9 unknown at core 0 \(it has 2 input axons\)"),
+        # ids are uint32: -1 is the largest, refused after a good entry of the same packet
+        (Packet.of(1, 1, ((0, np.array([1])), (0, np.array([0, -1])))), r"axon 4294967295 unknown at core 0"),
     ],
 )
 def test_bad_packets_leave_the_core_untouched(packet, msg):
     b, _ = _batch()
-    b.step(1, [Packet(0, 1, ((0, np.array([0], np.uint32)),))])
+    b.step(1, [Packet.of(0, 1, ((0, np.array([0], np.uint32)),))])
     before = _state(b)
     with pytest.raises(PacketError, match=msg):
-        b.step(2, [Packet(1, 1, ((0, np.array([1], np.uint32)),)), packet])
+        b.step(2, [Packet.of(1, 1, ((0, np.array([1], np.uint32)),)), packet])
     for x, y in zip(before, _state(b), strict=True):
         np.testing.assert_array_equal(x, y)
-    b.step(2, [Packet(1, 1, ((0, np.array([1], np.uint32)),))])  # and it carries on normally
+    b.step(2, [Packet.of(1, 1, ((0, np.array([1], np.uint32)),))])  # and it carries on normally
     assert b.u[0] == 6400
+
+
+def _wire(*fields) -> bytes:
+    return msgpack.packb(list(fields), use_bin_type=True)
+
+
+U32 = np.array([3], "<u4").tobytes()
 
 
 @pytest.mark.parametrize(
@@ -148,10 +156,13 @@ def test_bad_packets_leave_the_core_untouched(packet, msg):
     [
         (b"\xc1\xc1", r"not valid msgpack"),
         (encode(Packet(1, 2))[:-1], r"not valid msgpack"),
-        (b"\x94\x02\x01\x02\x90", r"schema version 2 is not supported"),
-        (b"\x93\x01\x01\x02", r"4-element array"),
-        (b"\x94\x01\xa1x\x02\x90", r"step must be an integer"),
-        (b"\x94\x01\x01\x02\x91\x92\x00\xc4\x03abc", r"not a multiple of 4"),
+        (_wire(1, 1, 2, []), r"schema version 1 is not supported \(this build speaks 2\)"),
+        (_wire(2, 1, 2, b"", b""), r"version 2 has 6 fields, got 5"),
+        (_wire(2, "x", 2, b"", b"", b""), r"step must be an integer"),
+        (_wire(2, 1, 2, b"", b"", b"abc"), r"axons: length 3 bytes is not a multiple of 4"),
+        (_wire(2, 1, 2, U32, b"", b""), r"1 cores but 0 counts"),
+        (_wire(2, 1, 2, U32, U32, U32 + U32), r"counts add up to 3 axon ids, but it carries 2"),
+        (_wire(2, 1, 2, [3], U32, U32), r"cores must be uint32 bytes, got list"),
     ],
 )
 def test_malformed_packets(data, msg):
@@ -160,11 +171,21 @@ def test_malformed_packets(data, msg):
 
 
 def test_packet_roundtrip():
-    p = Packet(7, 3, ((1, np.array([4, 2**32 - 1], np.uint32)), (9, np.zeros(0, np.uint32))))
+    p = Packet.of(7, 3, ((1, np.array([4, 2**32 - 1], np.uint32)), (9, np.zeros(0, np.uint32)), (2, np.array([5]))))
     q = decode(encode(p))
     assert (q.step, q.src) == (7, 3)
-    assert [c for c, _ in q.spikes] == [1, 9]
-    np.testing.assert_array_equal(q.spikes[0][1], [4, 2**32 - 1])
+    assert [c for c, _ in q.entries()] == [1, 9, 2]
+    np.testing.assert_array_equal(q.entries()[0][1], [4, 2**32 - 1])
+    assert len(q.entries()[1][1]) == 0
+    np.testing.assert_array_equal(q.entries()[2][1], [5])
+    assert q.n_spikes == 3
+    e = decode(encode(Packet(4, 1)))
+    assert (e.step, e.src, e.n_spikes, e.entries()) == (4, 1, 0, [])
+    # a third-party reader following docs/wire.md gets the same entries
+    _, step, src, cores, counts, axons = msgpack.unpackb(encode(p))
+    ids = np.split(np.frombuffer(axons, "<u4"), np.cumsum(np.frombuffer(counts, "<u4"))[:-1])
+    assert [int(c) for c in np.frombuffer(cores, "<u4")] == [1, 9, 2]
+    assert [x.tolist() for x in ids] == [[4, 2**32 - 1], [], [5]]
 
 
 def test_inbox_rejects_strangers_duplicates_and_steps_outside_the_window():

@@ -86,16 +86,16 @@ def fuzz(intr: Intruder, s: zenoh.Session) -> None:
     for dst, src in pairs:
         k = keys.spikes(run, dst, src)
         intr.put(s, "garbage", k, b"\xc1\xff not msgpack")
-        intr.put(s, "garbage", k, msgpack.packb([1, run, src, 5, []])[:-3])  # truncated
+        intr.put(s, "garbage", k, msgpack.packb([2, run, src, 5, []])[:-3])  # truncated
         intr.put(s, "format", k, msgpack.packb({"step": 3}))
-        intr.put(s, "format", k, msgpack.packb([1, run, src]))
-        intr.put(s, "format", k, msgpack.packb([1, run, src, -4, []]))
-        intr.put(s, "version", k, msgpack.packb([2, run, src, 5, []]))
-        intr.put(s, "run", k, msgpack.packb([1, "another-run", src, 5, []]))
-        intr.put(s, "sender", k, msgpack.packb([1, run, dst, 5, []]))  # the key says src
-        intr.put(s, "sender", keys.spikes(run, dst, 99), msgpack.packb([1, run, 99, 5, []]))
+        intr.put(s, "format", k, msgpack.packb([2, run, src]))
+        intr.put(s, "format", k, msgpack.packb([2, run, src, -4, []]))
+        intr.put(s, "version", k, msgpack.packb([1, run, src, 5, []]))
+        intr.put(s, "run", k, msgpack.packb([2, "another-run", src, 5, []]))
+        intr.put(s, "sender", k, msgpack.packb([2, run, dst, 5, []]))  # the key says src
+        intr.put(s, "sender", keys.spikes(run, dst, 99), msgpack.packb([2, run, 99, 5, []]))
         intr.put(s, "sender", keys.spikes(run, dst, "x"), b"")
-        intr.put(s, "step", k, msgpack.packb([1, run, src, 10**9, []]))
+        intr.put(s, "step", k, msgpack.packb([2, run, src, 10**9, []]))
     # forged copies of real envelopes (same sender and step, so inside the window or just accepted)
     forged = 0
     for key, data in real[-40:]:
@@ -103,17 +103,18 @@ def fuzz(intr: Intruder, s: zenoh.Session) -> None:
         if not items:
             continue
         dst_actor, pkt = items[0]
-        bad = {
-            "content": [[dst_actor, [1, step, pkt[2], [[10**6, b"\0\0\0\0"]]]]] + items[1:],  # unknown core
-            "version": [[dst_actor, [9, step, pkt[2], []]]] + items[1:],  # packet schema version
-            "packet": [[dst_actor, [1, step, pkt[2], [[0, b"\0\0\0"]]]]] + items[1:],  # 3 bytes of axon ids
+        zero, one = np.array([0], "<u4").tobytes(), np.array([1], "<u4").tobytes()
+        bad = {  # an unknown core; a packet schema version; 3 bytes of axon ids
+            "content": [[dst_actor, [2, step, pkt[2], np.array([10**6], "<u4").tobytes(), one, zero]]] + items[1:],
+            "version": [[dst_actor, [9, step, pkt[2], b"", b"", b""]]] + items[1:],
+            "packet": [[dst_actor, [2, step, pkt[2], zero, one, b"\0\0\0"]]] + items[1:],
         }
-        if pkt[3]:  # a packet with spikes: point its first core past its axons
-            core, axons = pkt[3][0]
-            bad["content"] = [[dst_actor, [1, step, pkt[2], [[core, np.array([2**31], "<u4").tobytes()]]]]]
-            bad["content"] += items[1:]
+        if pkt[5]:  # a packet with spikes: point its first axon id past its core's axons
+            axons = np.frombuffer(pkt[5], "<u4").copy()
+            axons[0] = 2**31
+            bad["content"] = [[dst_actor, pkt[:5] + [axons.tobytes()]]] + items[1:]
         for reason, its in bad.items():
-            intr.put(s, reason, key, msgpack.packb([1, run_, src, step, its], use_bin_type=True))
+            intr.put(s, reason, key, msgpack.packb([2, run_, src, step, its], use_bin_type=True))
         intr.put(s, "duplicate", key, data)  # a byte-identical replay (or 'step' once it is old)
         forged += 1
     assert forged > 0
@@ -159,8 +160,8 @@ def conflict(intr: Intruder, s: zenoh.Session) -> None:
     for _ in range(200):
         for key, data in list(intr.captured)[-20:]:
             env = msgpack.unpackb(data)
-            if any(pkt[3] for _, pkt in env[4]):
-                env[4] = [[dst, [1, pkt[1], pkt[2], []]] for dst, pkt in env[4]]
+            if any(pkt[5] for _, pkt in env[4]):
+                env[4] = [[dst, [2, pkt[1], pkt[2], b"", b"", b""]] for dst, pkt in env[4]]
                 intr.put(s, "forged", key, msgpack.packb(env, use_bin_type=True))
                 return
         time.sleep(0.01)

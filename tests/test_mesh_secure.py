@@ -82,7 +82,7 @@ def test_rogues_cannot_join_or_inject_and_an_observer_only_watches(tmp_path):
                 key, data = seen[-1]
                 env = msgpack.unpackb(data)
                 out["step at forgery"] = env[3]  # the mesh had got this far (and was still stepping)
-                env[4] = [[dst, [1, pkt[1], pkt[2], []]] for dst, pkt in env[4]]  # a well-formed forgery
+                env[4] = [[dst, [2, pkt[1], pkt[2], b"", b"", b""]] for dst, pkt in env[4]]  # a well-formed forgery
                 for _ in range(5):
                     s.put(key, msgpack.packb(env), congestion_control=zenoh.CongestionControl.BLOCK)
                     s.put(key, b"garbage", congestion_control=zenoh.CongestionControl.BLOCK)

@@ -23,6 +23,7 @@ from ..model.compartment import STACK_V, THR_PASS_V
 from ..model.dendrite import AND
 from ..packet import Packet, PacketError
 from . import kernel as K
+from .outbox import Outbox
 
 _EMPTY = np.zeros(0, np.int64)
 
@@ -132,8 +133,8 @@ class CoreBatch:
         np.cumsum(out_ptr, out=out_ptr)
         dst = np.concatenate(dst) if dst else _EMPTY
         axn = np.concatenate(axn) if axn else _EMPTY
-        self.dst_cores = sorted(set(dst.tolist()) - set(cores))
-        slot_of = {c: i for i, c in enumerate(self.dst_cores)}
+        self.outbox = Outbox(set(dst.tolist()) - set(cores))
+        slot_of = self.outbox.slot_of()
         internal = np.array([d in core_pos for d in dst.tolist()], bool)
         self.out_ptr = out_ptr
         # per soma: its number of routes (spike messages per spike) and their tile hops east-west / north-south
@@ -152,7 +153,7 @@ class CoreBatch:
         self.out_buf = np.zeros(int((~internal).sum()), np.uint32)
         self.loop_buf = np.zeros(max(1, int(internal.sum())), np.int64)
         self.loop_n = np.zeros(1, np.int64)
-        self.slot_ptr = np.zeros(len(self.dst_cores) + 1, np.int64)
+        self.slot_ptr = np.zeros(len(self.outbox.cores) + 1, np.int64)
 
         # state
         learns_delay = any("d" in s.rules for s in flat.learning)  # a learned delay may grow to the maximum
@@ -224,43 +225,49 @@ class CoreBatch:
 
         One compiled pass over all entries (kernel.translate_axons); Python only gathers the arrays and,
         for a bad packet, words the error."""
-        entries, src = [], []
+        full = []
         for p in packets:
             if p.step != t - 1:
                 raise PacketError(f"packet from actor {p.src} carries step {p.step}, but step {t} needs step {t - 1}")
-            entries.extend(p.spikes)
-            src.extend([p.src] * len(p.spikes))
-        if not entries:
+            if len(p.cores):
+                full.append(p)
+        if not full:
             return _EMPTY
-        cores = np.array([c for c, _ in entries], np.int64)
-        lens = np.array([len(a) for _, a in entries], np.int64)
-        ax = np.concatenate([a for _, a in entries]) if len(entries) > 1 else entries[0][1]
+        if len(full) == 1:
+            cores, lens, ax = full[0].cores, full[0].counts, full[0].axons
+        else:
+            cores = np.concatenate([p.cores for p in full])
+            lens = np.concatenate([p.counts for p in full])
+            ax = np.concatenate([p.axons for p in full])
         out = np.empty(len(ax), np.int64)
         bad = K.translate_axons(cores, lens, ax, self._base_lut, self._nax_lut, out)
         if bad >= 0:
             i, c = bad // 2, int(cores[bad // 2])
+            src, (_, a) = [(p.src, e) for p in full for e in p.entries()][i]
             if bad % 2 == 0:
-                raise PacketError(f"packet from actor {src[i]} (step {t - 1}) names core {c}, not in {self.cores}")
-            a = np.asarray(entries[i][1], np.int64)
+                raise PacketError(f"packet from actor {src} (step {t - 1}) names core {c}, not in {self.cores}")
+            a = np.asarray(a, np.int64)
             wrong = int(a[(a < 0) | (a >= self.n_axons[c])][0])
             raise PacketError(
-                f"packet from actor {src[i]} (step {t - 1}): axon {wrong} unknown at core {c} "
+                f"packet from actor {src} (step {t - 1}): axon {wrong} unknown at core {c} "
                 f"(it has {self.n_axons[c]} input axons)"
             )
         return out
 
-    def step(self, t: int, packets: Sequence[Packet] = ()) -> list[tuple[int, np.ndarray]]:
+    def group_outputs(self, me: int, actor_of_core: np.ndarray) -> None:
+        """Address output packets to actors (this batch being actor ``me``); see core/outbox.py."""
+        self.outbox.group(me, actor_of_core, self.out_slot)
+
+    def step(self, t: int, packets: Sequence[Packet] = ()) -> dict[int, Packet]:
+        """Step t on the packets of step t - 1; returns the packets of step t by receiving actor (only
+        those that receive spikes)."""
         axons = self.check(t, packets) if packets else _EMPTY
         if self._learning is not None:  # the pre traces see every delivered axon, internal ones included
             delivered = np.concatenate([axons, self.loop_buf[: self.loop_n[0]]])
         self.n_spk = K.step(t, self.seed, axons, len(axons), *self._step_args)
         if self._learning is not None:
             self._learning.step(t, delivered)
-        if not self.dst_cores:
-            return []
-        sp = self.slot_ptr.tolist()
-        out = self.out_buf[: sp[-1]].copy()  # one copy; the packets hold views of it
-        return [(c, out[sp[k] : sp[k + 1]]) for k, c in enumerate(self.dst_cores)]
+        return self.outbox.packets(t, self.slot_ptr, self.out_buf)
 
     # ------------------------------------------------------------------ views for probes
     @property

@@ -26,7 +26,12 @@ BLOCK = 256  # steps per compiled call of a fused actor
 
 
 class Unit(Protocol):
-    def step(self, t: int, packets: list[Packet]) -> list[tuple[int, np.ndarray]]: ...
+    def group_outputs(self, me: int, actor_of_core: np.ndarray) -> None:
+        """Told once which actor holds each core, so that ``step`` can address its packets."""
+
+    def step(self, t: int, packets: list[Packet]) -> dict[int, Packet]:
+        """Step t on the neighbours' packets of step t - 1; the packets of step t by receiving actor
+        (only those with spikes: the actor sends the empty ones)."""
 
 
 class Transport(Protocol):
@@ -46,6 +51,7 @@ class Actor:
     ):
         self.id = actor_id
         self.unit = unit
+        unit.group_outputs(actor_id, actor_of_core)
         self.first_step = first_step
         self.neighbours = sorted(neighbours)
         self.inbox = Inbox(actor_id, neighbours)
@@ -68,7 +74,7 @@ class Actor:
             return
         if self.fused_source is not None:
             return await self.run_fused(n_steps)
-        inbox, unit, send = self.inbox, self.unit, self.transport.send
+        inbox, unit, send, me, neighbours = self.inbox, self.unit, self.transport.send, self.id, self.neighbours
         for t in range(self.first_step, self.first_step + n_steps):
             if inbox.ready(t - 1):
                 packets = inbox.take(t - 1)
@@ -79,13 +85,18 @@ class Actor:
                 packets = await inbox.get(t - 1)
                 self.barrier_wait_s += time.perf_counter() - t0
             out = unit.step(t, packets)
-            by_actor: dict[int, list] = {}
-            for core, axons in out:
-                by_actor.setdefault(int(self.actor_of_core[core]), []).append((core, axons))
-                self.bytes_sent += axons.nbytes
-            for nb in self.neighbours:
-                send(nb, Packet(t, self.id, tuple(by_actor.get(nb, ()))))
-            self.packets_sent += len(self.neighbours)
+            if out:
+                for nb in neighbours:
+                    p = out.get(nb)
+                    if p is None:
+                        send(nb, Packet(t, me))
+                    else:
+                        send(nb, p)
+                        self.bytes_sent += p.axons.nbytes
+            else:
+                for nb in neighbours:
+                    send(nb, Packet(t, me))
+            self.packets_sent += len(neighbours)
             self.last_step = t
             if self.on_step is not None:
                 self.on_step(t)

@@ -22,12 +22,15 @@ class Inbox:
     def __init__(self, owner: int, first_step_of: dict[int, int]):
         self.owner = owner
         self.first_step_of = dict(first_step_of)
+        self._late = max(self.first_step_of.values(), default=0)  # from this step on, every neighbour sends
         self._pending: dict[int, dict[int, Packet]] = {}
         self._want = -1  # the step being waited for
         self._waiter: asyncio.Future | None = None
         self.done = -1  # last step handed out
 
     def _needed(self, step: int) -> int:
+        if step >= self._late:
+            return len(self.first_step_of)
         return sum(1 for s0 in self.first_step_of.values() if s0 <= step)
 
     def check(self, p: Packet) -> None:

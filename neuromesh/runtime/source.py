@@ -5,13 +5,14 @@ from __future__ import annotations
 import numpy as np
 
 from ..core import kernel as K
+from ..core.outbox import Outbox
 from ..mapping import Mapping
 from ..packet import Packet
 
 
 class PortRouter:
-    """Turns input-neuron gids into per-core axon lists, through the ports' routing tables (the same
-    compiled fan-out as a core's, so the cost per step is one kernel call)."""
+    """Turns input-neuron gids into packets, through the ports' routing tables (the same compiled
+    fan-out and the same Outbox as a core batch, so the cost per step is one kernel call)."""
 
     def __init__(self, mapping: Mapping, gids: np.ndarray):
         self.local = {int(g): i for i, g in enumerate(gids.tolist())}
@@ -20,22 +21,25 @@ class PortRouter:
         idx = np.concatenate([np.arange(mapping.out_ptr[g], mapping.out_ptr[g + 1]) for g in gids.tolist()] or [[]])
         idx = idx.astype(np.int64)
         dst = mapping.out_core[idx]
-        self.cores = sorted(set(dst.tolist()))
-        slot = {c: k for k, c in enumerate(self.cores)}
+        self.outbox = Outbox(dst.tolist())
+        slot = self.outbox.slot_of()
         self.out_slot = np.array([slot[c] for c in dst.tolist()], np.int64)
         self.out_axon = mapping.out_axon[idx].astype(np.uint32)
-        self.slot_ptr = np.zeros(len(self.cores) + 1, np.int64)
+        self.slot_ptr = np.zeros(len(self.outbox.cores) + 1, np.int64)
         self.out_buf = np.zeros(len(idx), np.uint32)
         self._loop = np.zeros(1, np.int64)
 
-    def route(self, local: np.ndarray) -> list[tuple[int, np.ndarray]]:
-        """``local``: positions (in the router's gid list) of the input neurons that spike."""
+    def group_outputs(self, me: int, actor_of_core: np.ndarray) -> None:
+        self.outbox.group(me, actor_of_core, self.out_slot)
+
+    def route(self, t: int, local: np.ndarray) -> dict[int, Packet]:
+        """The packets of step t by receiving actor; ``local``: positions (in the router's gid list) of
+        the input neurons that spike."""
         if local.size == 0:
-            return []
+            return {}
         K.route_events(local, len(local), self.out_ptr, self.out_slot, self.out_axon, self.slot_ptr, self.out_buf,
                        self._loop)  # fmt: skip
-        sp = self.slot_ptr
-        return [(c, self.out_buf[sp[k] : sp[k + 1]].copy()) for k, c in enumerate(self.cores) if sp[k + 1] > sp[k]]
+        return self.outbox.packets(t, self.slot_ptr, self.out_buf)
 
 
 class Source:
@@ -69,11 +73,14 @@ class Source:
         np.cumsum([len(p) for p in parts], out=ptr[1:])
         return ptr, (np.concatenate(parts) if parts else np.zeros(0, np.int64)).astype(np.int64)
 
-    def step(self, t: int, packets: list[Packet]) -> list[tuple[int, np.ndarray]]:
+    def group_outputs(self, me: int, actor_of_core: np.ndarray) -> None:
+        self.router.group_outputs(me, actor_of_core)
+
+    def step(self, t: int, packets: list[Packet]) -> dict[int, Packet]:
         local = self.lut[self.spikes_for(t + 1)]
         self.n_spk = len(local)
         self.spk_buf[: self.n_spk] = local
-        return self.router.route(local)
+        return self.router.route(t, local)
 
 
 class ScheduleSource(Source):

@@ -34,6 +34,7 @@ import numpy as np
 import zenoh
 
 from .. import netfile
+from ..core import kernel as K
 from ..flat import flatten
 from ..mapping import Mapping, map_network
 from ..packet import Packet
@@ -76,8 +77,11 @@ class _Silent:
     gids = np.zeros(0, np.int64)
     cores: list[int] = []
 
-    def step(self, t: int, packets: list[Packet]) -> list:
-        return []
+    def group_outputs(self, me: int, actor_of_core: np.ndarray) -> None:
+        pass  # it never sends spikes
+
+    def step(self, t: int, packets: list[Packet]) -> dict:
+        return {}
 
 
 def resolve_source(spec: str):
@@ -319,7 +323,11 @@ class Worker:
 def _warm_up(units: list) -> None:
     """Step a throw-away copy of each unit once, before the start barrier: the first call of a numba
     kernel in a process loads it from the cache (~1 s CPU on this machine), which would otherwise
-    land in the first step and in every timing."""
+    land in the first step and in every timing. The packet check is loaded for both kinds of array it
+    sees: the wire's (read-only, np.frombuffer) and the engine's own."""
+    lut = np.zeros(1, np.int64)
+    for a in (np.frombuffer(bytes(4), np.uint32), np.zeros(1, np.uint32)):
+        K.translate_axons(a, a, a, lut, lut, np.empty(1, np.int64))
     for u in units:
         try:
             copy.deepcopy(u).step(1, [])

@@ -1,14 +1,14 @@
 """The spike envelope: everything one worker sends another for one step, in one zenoh message.
 
-Wire schema, version 1 (msgpack; docs/wire.md):
+Wire schema, version 2 (msgpack; docs/wire.md):
 
-    [1, run, src_worker, step, [[dst_actor, packet], ...]]
+    [2, run, src_worker, step, [[dst_actor, packet], ...]]
 
     run         str  the run id (also in the key; both must agree)
     src_worker  int  the sending worker (also the key's last chunk)
     step        int  the step all the packets were emitted in
     dst_actor   int  the receiving actor (a core batch or the input source) on the destination worker
-    packet      the spike packet of ``neuromesh.packet`` (schema ``[1, step, src_actor, [[core, axons]]]``)
+    packet      the spike packet of ``neuromesh.packet`` (schema ``[2, step, src_actor, cores, counts, axons]``)
 
 The envelope holds one packet for every (sending actor, receiving actor) pair between the two
 workers, empty ones included: the packets are the barrier tokens, so an envelope is complete or it is
@@ -24,7 +24,7 @@ import msgpack
 
 from ..packet import SCHEMA_VERSION, Packet, PacketError, from_wire, to_wire
 
-ENVELOPE_VERSION = 1
+ENVELOPE_VERSION = 2  # 2: packets of schema 2 (flat entries)
 
 
 class EnvelopeError(PacketError):
@@ -44,16 +44,8 @@ class Envelope:
 
 
 def encode(run: str, src: int, step: int, items: list[tuple[int, Packet]]) -> bytes:
-    """Entries without spikes are left out: they say nothing (a core batch lists every destination
-    core each step, most of them empty), and each would cost a decode and a check on the receiver."""
-    return msgpack.packb([ENVELOPE_VERSION, run, src, step, [[dst, to_wire(_lean(p))] for dst, p in items]],
+    return msgpack.packb([ENVELOPE_VERSION, run, src, step, [[dst, to_wire(p)] for dst, p in items]],
                          use_bin_type=True)  # fmt: skip
-
-
-def _lean(p: Packet) -> Packet:
-    if all(len(a) for _, a in p.spikes):
-        return p
-    return Packet(p.step, p.src, tuple(e for e in p.spikes if len(e[1])))
 
 
 def _bad_int(x, what: str) -> EnvelopeError:
@@ -74,7 +66,7 @@ def decode(data: bytes) -> Envelope:
             "version", f"envelope schema version {obj[0]!r:.20} is not supported (this build speaks {ENVELOPE_VERSION})"
         )
     if len(obj) != 5:
-        raise EnvelopeError("format", f"envelope version 1 has 5 fields, got {len(obj)}")
+        raise EnvelopeError("format", f"envelope version {ENVELOPE_VERSION} has 5 fields, got {len(obj)}")
     _, run, src, step, items = obj
     if type(run) is not str:
         raise EnvelopeError("format", f"envelope run id must be a string, got {run!r:.40}")

@@ -40,8 +40,10 @@ import threading
 from collections import Counter, deque
 from collections.abc import Callable
 
+import numpy as np
 import zenoh
 
+from ..core import kernel as K
 from ..packet import Packet, PacketError
 from ..runtime.inbox import WINDOW, Inbox
 from ..runtime.plan import Plan
@@ -84,6 +86,17 @@ def _count(pairs: _Piecewise) -> _Piecewise:
     return _Piecewise(pairs.cuts, [len(v) for v in pairs.values], 0)
 
 
+def _axon_luts(n_axons: dict[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """An actor's cores as the tables of kernel.translate_axons: (0 for a core of the actor, -1 for any
+    other; the core's number of input axons), so that an envelope is checked by the same compiled pass
+    as the batch that later translates it."""
+    size = max(n_axons, default=-1) + 1
+    base, nax = np.full(size, -1, np.int64), np.zeros(size, np.int64)
+    for c, n in n_axons.items():
+        base[c], nax[c] = 0, n
+    return base, nax
+
+
 class ZenohTransport:
     """The ``Transport`` of one worker. ``inboxes`` (actor -> Inbox) must be filled before the run."""
 
@@ -101,7 +114,7 @@ class ZenohTransport:
         self.session, self.run, self.me, self.plan = session, run, me, plan
         self.loop, self.on_abort = loop, on_abort
         self.inboxes: dict[int, Inbox] = {}
-        self.axons_of = axons_of  # local actor -> {core: number of input axons}
+        self._luts = {a: _axon_luts(n) for a, n in axons_of.items()}  # local actor -> its cores' axon tables
         self.worker_of = list(plan.actor_worker)
         span = {a: (plan.first_step(a), plan.first_step(a) + steps - 1) for a in range(plan.n_actors)}
         local = set(plan.actors_of_worker(me))
@@ -241,18 +254,20 @@ class ZenohTransport:
                 raise EnvelopeError("content", f"envelope from worker {x}, step {s}: two packets {p.src} -> {dst}")
             if p.step != s:
                 raise EnvelopeError("content", f"envelope from worker {x}, step {s} holds a packet of step {p.step}")
-            n_axons = self.axons_of[dst]
-            for core, axons in p.spikes:
-                n = n_axons.get(core)
-                if n is None:
-                    raise EnvelopeError(
-                        "content", f"envelope from worker {x}, step {s}: core {core} is not on actor {dst}"
-                    )
-                if len(axons) and int(axons.max()) >= n:
+            if len(p.cores):
+                base, n_axons = self._luts[dst]
+                bad = K.translate_axons(p.cores, p.counts, p.axons, base, n_axons, np.empty(len(p.axons), np.int64))
+                if bad >= 0:
+                    core, axons = p.entries()[bad // 2]
+                    if bad % 2 == 0:
+                        raise EnvelopeError(
+                            "content", f"envelope from worker {x}, step {s}: core {core} is not on actor {dst}"
+                        )
+                    wrong = int(axons.astype(np.int64).max())
                     raise EnvelopeError(
                         "content",
-                        f"envelope from worker {x}, step {s}: axon {int(axons.max())} unknown at core {core} "
-                        f"(it has {n} input axons)",
+                        f"envelope from worker {x}, step {s}: axon {wrong} unknown at core {core} "
+                        f"(it has {n_axons[core]} input axons)",
                     )
             got.add(pair)
         if len(got) != len(due):
