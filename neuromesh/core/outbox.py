@@ -48,7 +48,7 @@ class Outbox:
         if not sp[-1]:
             return {}
         out = out_buf[: sp[-1]].copy()  # one copy; the packets hold views of it
-        counts = np.diff(slot_ptr).astype(np.uint32)
+        counts = (slot_ptr[1:] - slot_ptr[:-1]).astype(np.uint32)  # np.diff's own overhead is several times this
         cores, src = self.cores, self.src
         return {a: Packet(t, src, cores[k0:k1], counts[k0:k1], out[sp[k0] : sp[k1]])
                 for a, k0, k1 in self.runs if sp[k1] > sp[k0]}  # fmt: skip
