@@ -88,6 +88,40 @@ def _deliver(t, axons, n, ax_ptr, s_post, s_wact, s_delay, Q, qmask, cnt, ax_cor
         cnt[ax_core[a], CNT_SYN_EVENTS] += ax_ptr[a + 1] - ax_ptr[a]
 
 
+SORT_MIN = 1 << 16  # internal events per step from which they are sorted by axon before delivery
+_DIGIT = 12
+
+
+@njit(cache=True)
+def sort_axons(keys, n, n_keys):
+    """Sort keys[:n] (each in 0..n_keys-1) in place, LSD radix on 12-bit digits. Delivery is order-free
+    (integer sums, and a slot's first event marks it whatever the order), so sorting only changes the
+    memory traffic: with a million events a step, in spike order every event is a cache miss into the
+    synapse arrays; sorted, they are read front to back."""
+    if n < 2:
+        return
+    tmp = np.empty(n, keys.dtype)
+    cnt = np.empty(1 << _DIGIT, np.int64)
+    shift = 0
+    while (n_keys - 1) >> shift:
+        cnt[:] = 0
+        for i in range(n):
+            cnt[(keys[i] >> shift) & ((1 << _DIGIT) - 1)] += 1
+        acc = 0
+        for b in range(cnt.shape[0]):
+            c = cnt[b]
+            cnt[b] = acc
+            acc += c
+        for i in range(n):
+            k = keys[i]
+            d = (k >> shift) & ((1 << _DIGIT) - 1)
+            tmp[cnt[d]] = k
+            cnt[d] += 1
+        for i in range(n):
+            keys[i] = tmp[i]
+        shift += _DIGIT
+
+
 # The per-compartment helpers take and return scalars only: passing arrays into a numba function costs
 # reference-count updates on every call, which measured 60-70 ns per compartment, ten times the arithmetic.
 
@@ -180,6 +214,8 @@ def step(
     compartments at rest cost nothing, not even a branch; each counts as an inactive update.
     """
     _deliver(t, axons, n_axons, ax_ptr, s_post, s_wact, s_delay, Q, qmask, cnt, ax_core)
+    if loop_n[0] >= SORT_MIN:
+        sort_axons(loop_buf, loop_n[0], ax_ptr.shape[0] - 1)
     _deliver(t, loop_buf, loop_n[0], ax_ptr, s_post, s_wact, s_delay, Q, qmask, cnt, ax_core)
     sl = t % Q.shape[0]
     qrow = Q[sl]

@@ -1,0 +1,46 @@
+"""Sorted delivery: steps with many internal events deliver them in axon order; results must not change."""
+
+import numpy as np
+import pytest
+
+from neuromesh.core import kernel as K
+from neuromesh.inputs import SpikeSchedule
+from neuromesh.mapping import CoreLimits
+from neuromesh.model.compartment import Compartment
+from neuromesh.network import Network
+from neuromesh.runtime.local import run_local
+from tests.netgen import probe_everything
+from tests.test_engine_vs_reference import assert_matches_reference
+
+
+@pytest.mark.parametrize("n, n_keys", [(0, 5), (1, 5), (7, 1), (5000, 4096), (5000, 4097), (30000, 2**25 + 3)])
+def test_sort_axons_sorts(n, n_keys):
+    keys = np.random.default_rng(n + n_keys).integers(0, n_keys, n + 3).astype(np.int64)
+    tail = keys[n:].copy()
+    K.sort_axons(keys, n, n_keys)
+    np.testing.assert_array_equal(keys[:n], np.sort(keys[:n]))
+    np.testing.assert_array_equal(keys[n:], tail)  # only the first n are touched
+
+
+def test_a_step_with_more_events_than_the_sort_threshold_matches_the_reference():
+    n, fan_out, steps = 3000, 60, 6
+    rng = np.random.default_rng(7)
+    net = Network(name="busy", seed=3)
+    net.input("kick", n)
+    net.group("g", n, Compartment(du=1024, dv=2048, vth=20, bias=0))
+    pre = np.repeat(np.arange(n), fan_out)
+    post = rng.integers(0, n, len(pre))
+    w = rng.choice([-6, -2, 2, 4, 8], len(pre))
+    net.connect("g", "g", w=w, kind="edges", pre=pre, post=post, sign_mode="mixed", name="rec")
+    net.connect("kick", "g", w=200, kind="edges", pre=np.arange(n), post=np.arange(n), name="in")
+    sched = SpikeSchedule()
+    t_in = np.repeat(np.arange(1, steps + 1), n // 2)
+    sched.add(net, "kick", t_in, rng.integers(0, n, len(t_in)))
+    probe_everything(net)
+    r = run_local(net, steps, schedule=sched, limits=CoreLimits(max_cx=8))  # 375 cores, one batch
+    ref = assert_matches_reference(net, sched, steps, r)
+    # route messages of the busiest step: each fired soma sends one per distinct core its synapses reach
+    core_of = r.mapping.core_of[net.groups["g"].gids()]
+    per_soma = np.array([len(np.unique(core_of[post[i * fan_out : (i + 1) * fan_out]])) for i in range(n)])
+    fired = ref.spikes[:, net.groups["g"].gids()]
+    assert (fired @ per_soma).max() >= K.SORT_MIN  # so at least one step took the sorted path
