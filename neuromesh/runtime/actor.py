@@ -55,7 +55,6 @@ class Actor:
         self.first_step = first_step
         self.neighbours = sorted(neighbours)
         self.inbox = Inbox(actor_id, neighbours)
-        self.actor_of_core = actor_of_core
         self.transport = transport
         self.on_step = on_step
         self.last_step = first_step - 1
