@@ -256,12 +256,20 @@ def test_depth_image_waits_for_camera_info():
     ):
         node = FakeNode(node_session)
         node.publish("/cam/depth", IMAGE, _image(T0, [1000, 2000, 0]))
+        _wait(lambda: src.drops.get("/cam/depth"), what="the image without intrinsics to be dropped")
         node.publish("/cam/camera_info", INFO, _info(T0, 3, fx=1.0, cx=1.0))
-        node.publish("/cam/depth", IMAGE, _image(T0 + 1, [1000, 2000, 0]))
+        # each topic has its own zenoh callback thread, so an image may still overtake the intrinsics:
+        # send frames until one is decoded (any overtaken one is dropped and counted like the first)
+        for k in range(1, 200):
+            node.publish("/cam/depth", IMAGE, _image(T0 + k, [1000, 2000, 0]))
+            if c.scan:
+                break
+            time.sleep(0.02)
         _wait(lambda: c.scan, what="a depth scanline")
         drops = src.drops
     _, ranges, bearings, rmin, rmax = c.scan[0]
     np.testing.assert_allclose(bearings, [-np.pi / 4, 0.0, np.pi / 4])  # right column first
     np.testing.assert_allclose(ranges, [np.nan, 2.0, np.sqrt(2)])
     assert (rmin, rmax) == (0.1, 5.0)
-    assert drops == {"/cam/depth": {"no_camera_info": 1}}
+    assert list(drops) == ["/cam/depth"] and list(drops["/cam/depth"]) == ["no_camera_info"]
+    assert drops["/cam/depth"]["no_camera_info"] >= 1
