@@ -1,4 +1,4 @@
-"""Sorted delivery: steps with many internal events deliver them in axon order; results must not change."""
+"""Sorted delivery: a step with many input axons delivers them in synapse order; results must not change."""
 
 import numpy as np
 import pytest
@@ -14,16 +14,16 @@ from tests.test_engine_vs_reference import assert_matches_reference
 
 
 @pytest.mark.parametrize("n, n_keys", [(0, 5), (1, 5), (7, 1), (5000, 4096), (5000, 4097), (30000, 2**25 + 3)])
-def test_sort_axons_sorts(n, n_keys):
+def test_sort_keys_sorts(n, n_keys):
     keys = np.random.default_rng(n + n_keys).integers(0, n_keys, n + 3).astype(np.int64)
     tail = keys[n:].copy()
-    K.sort_axons(keys, n, n_keys)
+    K.sort_keys(keys, n, n_keys)
     np.testing.assert_array_equal(keys[:n], np.sort(keys[:n]))
     np.testing.assert_array_equal(keys[n:], tail)  # only the first n are touched
 
 
-def test_a_step_with_more_events_than_the_sort_threshold_matches_the_reference():
-    n, fan_out, steps = 3000, 60, 6
+def test_a_step_with_more_input_axons_than_the_sort_threshold_matches_the_reference():
+    n, fan_out, steps = 6000, 60, 6
     rng = np.random.default_rng(7)
     net = Network(name="busy", seed=3)
     net.input("kick", n)
@@ -37,10 +37,18 @@ def test_a_step_with_more_events_than_the_sort_threshold_matches_the_reference()
     t_in = np.repeat(np.arange(1, steps + 1), n // 2)
     sched.add(net, "kick", t_in, rng.integers(0, n, len(t_in)))
     probe_everything(net)
-    r = run_local(net, steps, schedule=sched, limits=CoreLimits(max_cx=8))  # 375 cores, one batch
+    limits = CoreLimits(max_cx=16)  # 375 cores in two batches: packets between them carry the axons
+    n_cores = run_local(net, 0, schedule=sched, limits=limits).mapping.n_cores
+    half = [2 * c // n_cores for c in range(n_cores)]
+    r = run_local(net, steps, schedule=sched, limits=limits, worker_of_core=half)
     ref = assert_matches_reference(net, sched, steps, r)
-    # route messages of the busiest step: each fired soma sends one per distinct core its synapses reach
-    core_of = r.mapping.core_of[net.groups["g"].gids()]
-    per_soma = np.array([len(np.unique(core_of[post[i * fan_out : (i + 1) * fan_out]])) for i in range(n)])
-    fired = ref.spikes[:, net.groups["g"].gids()]
-    assert (fired @ per_soma).max() >= K.SORT_MIN  # so at least one step took the sorted path
+    # the busiest step's packet into one batch: one axon per fired soma of the other batch and core it reaches here
+    g = net.groups["g"].gids()
+    side = np.array(half)[r.mapping.core_of[g]]
+    fired = ref.spikes[:, g]
+    busiest = 0
+    for b in (0, 1):
+        reach = [np.unique(r.mapping.core_of[g[post[i * fan_out : (i + 1) * fan_out]]]) for i in range(n)]
+        into_b = np.array([int((np.array(half)[c] == b).sum()) if side[i] != b else 0 for i, c in enumerate(reach)])
+        busiest = max(busiest, int((fired @ into_b).max()))
+    assert busiest >= K.SORT_MIN  # so at least one step took the sorted path

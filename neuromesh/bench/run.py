@@ -15,6 +15,7 @@ import numpy as np
 from ..mapping import CoreLimits
 from ..runtime.local import run_local
 from ..trace.probes import TraceOptions
+from .numpy_ref import run_numpy
 from .workloads import WORKLOADS, build
 
 
@@ -40,14 +41,16 @@ def entry(name: str, mode: str, r, steps: int, batching: str, workers: int, proc
         "steps_per_s": round(r.steps_per_s, 1),
         "syn_events_per_s": round(syn_events / r.wall_s, 1) if r.wall_s else None,
         "spikes": int(r.counters[:, 0].sum()),
+        "syn_events": syn_events,
         "bytes_per_synapse": round(r.synapse_bytes / max(1, WORKLOADS[name].n_syn), 2),
     }
 
 
 def bench_local(name: str, steps: int | None = None, batching: str = "worker", max_cx: int | None = None,
-                workers: int = 1) -> dict:  # fmt: skip
+                workers: int = 1, baseline: bool = True) -> dict:  # fmt: skip
     """One workload through the in-process actor mesh. ``workers`` > 1 splits the cores into that
-    many in-process groups (one actor each under ``batching="worker"``)."""
+    many in-process groups (one actor each under ``batching="worker"``). With ``baseline`` the plain
+    numpy loop (numpy_ref.py) runs the same workload right after, so the two speeds are comparable."""
     t0 = time.perf_counter()
     net, sched, steps = build(name, steps)
     build_s = time.perf_counter() - t0
@@ -56,10 +59,20 @@ def bench_local(name: str, steps: int | None = None, batching: str = "worker", m
     n_cores = warm.mapping.n_cores
     worker_of_core = [min(workers - 1, c * workers // n_cores) for c in range(n_cores)]
     r = run_local(net, steps, schedule=sched, limits=limits, batching=batching, worker_of_core=worker_of_core)
-    return entry(name, "local", r, steps, batching, workers, 1) | {
+    out = entry(name, "local", r, steps, batching, workers, 1) | {
         "build_s": round(build_s, 4),
         "peak_rss_mb": round(peak_rss_mb(), 1),
     }
+    if baseline:
+        ref = run_numpy(net, sched, steps)
+        out["numpy_ref"] = {
+            "steps_per_s": round(ref.steps_per_s, 1),
+            "syn_events_per_s": round(ref.syn_events / ref.wall_s, 1) if ref.wall_s else None,
+            "spikes": int(sum(len(s) for s in ref.spikes)),
+            "syn_events": ref.syn_events,
+        }
+        out["vs_numpy_ref"] = round(out["steps_per_s"] / out["numpy_ref"]["steps_per_s"], 3)
+    return out
 
 
 def bench_trace_overhead(name: str = "B1", steps: int | None = None, repeats: int = 5, max_cx: int | None = None,

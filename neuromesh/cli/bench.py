@@ -9,12 +9,16 @@ Examples:
     neuromesh bench --workload B1 --steps 20000 --workers 1,2,4 --json b1_mesh.json   # worker processes
 
 Output: {"workloads": [{"name", "workers", "cores", "steps", "steps_per_s", "syn_events_per_s",
-"peak_rss_mb", "bytes_per_synapse", ...}, ...], "machine": {...}}, with --trace also "trace_overhead":
+"peak_rss_mb", "bytes_per_synapse", "numpy_ref": {"steps_per_s", "syn_events_per_s", "spikes", "syn_events"},
+"vs_numpy_ref", ...}, ...], "machine": {...}}, with --trace also "trace_overhead":
 [{"name", "plain_steps_per_s", "traced_steps_per_s", "slowdown_pct", "cpu_slowdown_pct", ...}]. Figures
 are measured, never asserted: compare ratios from one run, the machine is noisy. With --workers the
 workloads run on that many worker processes over zenoh (neuromesh/bench/mesh.py); each entry adds
 "barrier_floor_steps_per_s" (the same mesh with empty packets only, measured in the same run),
-"floor_ratio", "cpu_ms_per_step" and "envelopes_per_step".
+"floor_ratio", "cpu_ms_per_step" and "envelopes_per_step". In one process, "numpy_ref" is the plain numpy
+loop of peers.md (neuromesh/bench/numpy_ref.py) on the same workload, run right after the engine: the
+targets are quoted against it, and the VM's speed drifts too much for a figure from another hour.
+Its spikes and synaptic events equal the engine's (same network, same input); --no-baseline skips it.
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", default=None, metavar="N[,N...]",
                         help="worker processes over zenoh, e.g. 1,2,4 (each with its barrier floor)")  # fmt: skip
     parser.add_argument("--repeats", type=int, default=1, help="with --workers: runs per figure, best kept")
+    parser.add_argument("--no-baseline", action="store_true", help="skip the plain numpy loop run beside the engine")
     parser.add_argument("--trace", action="store_true",
                         help="also measure the recording overhead (spike probes on every group, to files)")  # fmt: skip
 
@@ -52,9 +57,14 @@ def run(args: argparse.Namespace) -> int:
         return _run_processes(args, names)
     for name in names:
         print(f"bench {name} ...", file=sys.stderr, flush=True)
-        r = bench_local(name, args.steps, args.batching, args.max_cx)
+        r = bench_local(name, args.steps, args.batching, args.max_cx, baseline=not args.no_baseline)
         print(f"  {r['steps_per_s']:.0f} steps/s, {r['syn_events_per_s']:.3g} syn events/s, {r['cores']} cores",
               file=sys.stderr)  # fmt: skip
+        if "numpy_ref" in r:
+            ref = r["numpy_ref"]
+            same = "same" if (ref["spikes"], ref["syn_events"]) == (r["spikes"], r["syn_events"]) else "DIFFERENT"
+            print(f"  numpy loop: {ref['steps_per_s']:.0f} steps/s, {ref['syn_events_per_s']:.3g} syn events/s "
+                  f"(engine {r['vs_numpy_ref']:.2f}x; {same} spikes and events)", file=sys.stderr)  # fmt: skip
         results.append(r)
     doc = {"workloads": results}
     if args.trace:

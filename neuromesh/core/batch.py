@@ -91,10 +91,8 @@ class CoreBatch:
 
         # input-axon space of the batch: the cores' axon tables back to back
         n_ax = np.array([len(mapping.in_axons[c]) for c in cores], np.int64)
-        self.ax_core = np.repeat(np.arange(len(cores)), n_ax).astype(np.int64)  # batch axon -> its core's index
         self.n_axons = dict(zip(cores, n_ax.tolist(), strict=True))
         self.axon_base = dict(zip(cores, (np.cumsum(n_ax) - n_ax).tolist(), strict=True))
-        core_pos = {c: i for i, c in enumerate(cores)}
         self._base_lut = np.full(mapping.n_total, -1, np.int64)  # core id -> first batch axon id (-1: not here)
         self._nax_lut = np.zeros(mapping.n_total, np.int64)
         for c in cores:
@@ -102,24 +100,42 @@ class CoreBatch:
             self._nax_lut[c] = self.n_axons[c]
         in_batch = lut[flat.post] >= 0 if flat.n_syn else np.zeros(0, bool)
         syn = np.nonzero(in_batch)[0]
-        post_core = mapping.core_of[flat.post[syn]]
-        ax = np.empty(len(syn), np.int64)
-        for c in cores:
-            m = post_core == c
-            ax[m] = self.axon_base[c] + np.searchsorted(mapping.in_axons[c], flat.pre[syn[m]])
-        o = np.argsort(ax, kind="stable")
-        syn, ax = syn[o], ax[o]
+        pre, post = flat.pre[syn], lut[flat.post[syn]]
+        # synapses by source, then target (kernel.LAST_OF_AXON): a spike's synapses here are one range
+        o = np.lexsort((syn, post, pre))
+        syn, pre, post = syn[o], pre[o], post[o]
+        # each synapse's input axon: (core, source) ranked in the cores' axon tables back to back
+        n_gids = np.int64(flat.n)
+        wire_keys = np.concatenate([c * n_gids + mapping.in_axons[c] for c in cores]) if cores else _EMPTY
+        ax = np.searchsorted(wire_keys, mapping.core_of[flat.post[syn]] * n_gids + pre)
         id_dtype = np.int32 if flat.n_syn < 2**31 else np.int64
         self.syn_ids = syn.astype(id_dtype) if keep_ids else np.zeros(0, id_dtype)  # global ids, kernel order
-        self.ax_ptr = np.zeros(int(n_ax.sum()) + 1, np.int32 if len(syn) < 2**31 else np.int64)
-        np.cumsum(np.bincount(ax, minlength=int(n_ax.sum())), out=self.ax_ptr[1:])
-        # compact per-synapse storage (11-15 bytes): target, actual weight, delay, mantissa (kept for
-        # learning and probes), and the tag only where a rule learns one
-        self.s_post = lut[flat.post[syn]].astype(np.int32)
-        self.s_w = flat.w[syn].astype(np.int16)
+        self.sources, src = np.unique(pre, return_inverse=True)  # gids of the presynaptic sources, batch id
+        src = src.ravel()
+        self.src_ptr = np.zeros(len(self.sources) + 1, np.int64)
+        np.cumsum(np.bincount(src, minlength=len(self.sources)), out=self.src_ptr[1:])
+        first = np.ones(len(syn), bool)
+        first[1:] = ax[1:] != ax[:-1]
+        last = np.ones(len(syn), bool)
+        last[:-1] = first[1:]
+        self.ax_start = np.full(int(n_ax.sum()), -1, np.int32 if len(syn) < 2**31 else np.int64)
+        self.ax_start[ax[first]] = np.nonzero(first)[0]
+        if (self.ax_start < 0).any():  # the mapper makes an axon only for a (source, core) with synapses
+            raise AssertionError("batch: an input axon without synapses")
+        # the batch source id of each input axon, which the learning traces need
+        self._ax_src = src[first][np.argsort(ax[first])] if flat.learning else _EMPTY
+        # compact per-synapse storage (9-15 bytes): target (LAST_OF_AXON in its sign bit), actual weight,
+        # delay, the mantissa only where learning or weight probes read it, the tag only where a rule learns one
+        self.s_post = post.astype(np.int32) | np.where(last, K.LAST_OF_AXON, np.int32(0))
+        plastic = bool(flat.learning)
+        self.s_w = flat.w[syn].astype(np.int16) if keep_ids or plastic else np.zeros(0, np.int16)
         self.s_wact = flat.w_act[syn].astype(np.int32)
         self.s_delay = flat.delay[syn].astype(np.uint8)
         self.s_tag = np.zeros(len(syn) if any("t" in s.rules for s in flat.learning) else 0, np.int16)
+        # the batch source id of each compartment (-1: a soma without synapses here, or not a soma)
+        self.soma_src = np.full(n, -1, np.int64)
+        here = lut[self.sources] >= 0
+        self.soma_src[lut[self.sources[here]]] = np.nonzero(here)[0]
 
         # routes of this batch's somas: inside the batch (slot -1, batch axon id) or to another core
         is_root = prm[P["is_root"]] == 1
@@ -133,10 +149,10 @@ class CoreBatch:
         np.cumsum(out_ptr, out=out_ptr)
         dst = np.concatenate(dst) if dst else _EMPTY
         axn = np.concatenate(axn) if axn else _EMPTY
-        self.outbox = Outbox(set(dst.tolist()) - set(cores))
-        slot_of = self.outbox.slot_of()
-        internal = np.array([d in core_pos for d in dst.tolist()], bool)
-        self.out_ptr = out_ptr
+        here = np.zeros(mapping.n_total, bool)
+        here[cores] = True
+        internal = here[dst]  # delivered from the soma's source range next step (soma_src), not routed
+        self.outbox = Outbox(np.unique(dst[~internal]).tolist())
         # per soma: its number of routes (spike messages per spike) and their tile hops east-west / north-south
         src_xy = tile_xy(mapping.core_of[self.gids])
         dst_xy = tile_xy(dst)
@@ -145,15 +161,18 @@ class CoreBatch:
         np.add.at(self.route_cost[:, 0], owner, 1)
         np.add.at(self.route_cost[:, 1], owner, np.abs(dst_xy[0] - src_xy[0][owner]))
         np.add.at(self.route_cost[:, 2], owner, np.abs(dst_xy[1] - src_xy[1][owner]))
-        self.out_slot = np.array([-1 if d in core_pos else slot_of[d] for d in dst.tolist()], np.int64)
-        self.out_axon = axn.copy()
-        for c in cores:
-            m = internal & (dst == c)
-            self.out_axon[m] += self.axon_base[c]
-        self.out_buf = np.zeros(int((~internal).sum()), np.uint32)
-        self.loop_buf = np.zeros(max(1, int(internal.sum())), np.int64)
+        # routes to other actors' cores: destination slot and the axon id there
+        self.out_ptr = np.zeros(n + 1, np.int64)
+        np.cumsum(np.bincount(owner[~internal], minlength=n), out=self.out_ptr[1:])
+        slot_lut = np.full(mapping.n_total, -1, np.int64)
+        slot_lut[self.outbox.cores] = np.arange(len(self.outbox.cores))
+        self.out_slot = slot_lut[dst[~internal]].astype(np.int32)
+        self.out_axon = axn[~internal].astype(np.uint32)
+        self.out_buf = np.zeros(len(self.out_axon), np.uint32)
+        self.loop_buf = np.zeros(n + 1, np.int64)  # the batch sources of the somas fired last step
         self.loop_n = np.zeros(1, np.int64)
         self.slot_ptr = np.zeros(len(self.outbox.cores) + 1, np.int64)
+        self._starts = np.zeros(0, np.int64)  # first synapses of the input axons of a step (grown on demand)
 
         # state
         learns_delay = any("d" in s.rules for s in flat.learning)  # a learned delay may grow to the maximum
@@ -161,11 +180,12 @@ class CoreBatch:
         self.u = np.zeros(n, np.int64)
         self.v = np.zeros(n, np.int64)
         self.ref = np.zeros(n, np.int64)
-        self.Q = np.zeros((self.max_delay + 1, n), np.int64)
+        ring = 1 << self.max_delay.bit_length()  # slots for t .. t + max_delay, a power of two: a mask, no division
+        self.Q = np.zeros((ring, n), np.int64)
         # the kernel's bitmaps (64 compartments a word): who to visit next step, who has input per delay slot,
         # who was poked by a child this step; compartments that may change every step are always visited
         words = (n + 63) // 64
-        self.qmask = np.zeros((self.max_delay + 1, words), np.uint64)
+        self.qmask = np.zeros((ring, words), np.uint64)
         self.pokem = np.zeros(words, np.uint64)
         always_at = np.nonzero(self.live == K.LIVE_ALWAYS)[0]
         self.visit = np.zeros(words, np.uint64)
@@ -176,31 +196,29 @@ class CoreBatch:
         self.fired_t = np.full(n, -1, np.int64)
         self.n_spk = 0
         self.counters = np.zeros((len(cores), K.N_COUNTERS), np.int64)
-        self._learning = _LearningState(flat, self, syn, ax) if flat.learning and len(syn) else None
+        self._learning = _LearningState(flat, self, syn, src) if flat.learning and len(syn) else None
         # step()'s arguments after (t, seed, axons, n_axons), in kernel.step's order (run_block indexes it)
         self._step_args = (
-            self.loop_buf, self.loop_n, self.ax_ptr, self.s_post, self.s_wact, self.s_delay, self.cfg, self.prm,
-            self.gids, self.live, self.parent, self.core_ptr, self.u, self.v, self.ref, self.Q, self.val,
-            self.spk, self.spk_buf, self.fired_t, self.counters, self.cx_core, self.out_ptr, self.out_slot,
-            self.out_axon, self.slot_ptr, self.out_buf, self.route_cost, self.visit, self.qmask, self.pokem,
-            self.ax_core,
+            self.loop_buf, self.loop_n, self._starts, self.ax_start, self.src_ptr, self.s_post, self.s_wact,
+            self.s_delay, self.cfg, self.prm, self.gids, self.live, self.parent, self.core_ptr, self.u, self.v,
+            self.ref, self.Q, self.val, self.spk, self.spk_buf, self.fired_t, self.counters, self.cx_core,
+            self.soma_src, self.out_ptr, self.out_slot, self.out_axon, self.slot_ptr, self.out_buf, self.route_cost,
+            self.visit, self.qmask, self.pokem,
         )  # fmt: skip
 
     # ------------------------------------------------------------------ blocks of steps
     def bind_source(self, mapping: Mapping, source_gids: np.ndarray) -> bool:
         """Prepare ``run_block`` for a source whose local id i is the input neuron ``source_gids[i]``. Only
         possible when every route of the source lands in this batch; returns whether it is."""
-        ptr = np.zeros(len(source_gids) + 1, np.int64)
-        ax = []
-        for i, g in enumerate(source_gids.tolist()):
-            cores, axons = mapping.routes(g)
-            for c, a in zip(cores.tolist(), axons.tolist(), strict=True):
-                if c not in self.axon_base:
-                    return False
-                ax.append(self.axon_base[c] + a)
-            ptr[i + 1] = len(ax)
-        self._port_ptr, self._port_ax = ptr, np.array(ax, np.int64)
-        self._ext = np.zeros(len(ax) + len(self.loop_buf), np.int64)
+        for g in source_gids.tolist():
+            if any(int(c) not in self.axon_base for c in mapping.routes(g)[0]):
+                return False
+        k = np.searchsorted(self.sources, source_gids)
+        found = (k < len(self.sources)) & (self.sources[np.minimum(k, len(self.sources) - 1)] == source_gids)
+        self._port_src = np.where(found, k, -1).astype(np.int64)  # batch source id of each port (-1: no synapses)
+        self.loop_buf = np.zeros(len(self.loop_buf) + len(source_gids), np.int64)  # own somas + the ports
+        self._step_args = (self.loop_buf,) + self._step_args[1:]
+        self._ext = np.zeros(len(self.loop_buf), np.int64)
         L = self._learning
         self._block_learning = (L.lt_args, L.le_args, L.epoch, np.zeros(len(L.epoch), np.bool_)) if L else _NO_LEARNING
         return True
@@ -209,15 +227,17 @@ class CoreBatch:
                   spk_out: np.ndarray) -> int:  # fmt: skip
         """Steps t0 .. t0+n-1 with the bound source's inputs; see kernel.run_block. Returns steps done."""
         lt, le, epoch, due = self._block_learning
-        k = K.run_block(t0, n, self.seed, in_ptr, in_src, self._port_ptr, self._port_ax, self._ext, self._step_args,
+        k = K.run_block(t0, n, self.seed, in_ptr, in_src, self._port_src, self._ext, self._step_args,
                         self._learning is not None, lt, le, epoch, due, spk_ptr, spk_out)  # fmt: skip
         self.n_spk = int(spk_ptr[k] - spk_ptr[k - 1]) if k else self.n_spk
         return k
 
     @property
     def synapse_bytes(self) -> int:
+        """Bytes of every array that grows with synapses, axons, sources or routes (not with compartments)."""
         return sum(a.nbytes for a in (self.s_post, self.s_w, self.s_wact, self.s_delay, self.s_tag, self.syn_ids,
-                                      self.ax_ptr))  # fmt: skip
+                                      self.ax_start, self._ax_src, self.src_ptr, self.sources, self.out_slot,
+                                      self.out_axon, self.out_buf))  # fmt: skip
 
     # ------------------------------------------------------------------ the step
     def check(self, t: int, packets: Sequence[Packet]) -> np.ndarray:
@@ -262,8 +282,11 @@ class CoreBatch:
         """Step t on the packets of step t - 1; returns the packets of step t by receiving actor (only
         those that receive spikes)."""
         axons = self.check(t, packets) if packets else _EMPTY
-        if self._learning is not None:  # the pre traces see every delivered axon, internal ones included
-            delivered = np.concatenate([axons, self.loop_buf[: self.loop_n[0]]])
+        if self._learning is not None:  # the pre traces see every delivered source, the batch's own included
+            delivered = np.concatenate([self._ax_src[axons], self.loop_buf[: self.loop_n[0]]])
+        if len(axons) > len(self._starts):
+            self._starts = np.zeros(2 * len(axons), np.int64)
+            self._step_args = self._step_args[:2] + (self._starts,) + self._step_args[3:]
         self.n_spk = K.step(t, self.seed, axons, len(axons), *self._step_args)
         if self._learning is not None:
             self._learning.step(t, delivered)
@@ -291,7 +314,7 @@ class CoreBatch:
 class _LearningState:
     """Traces, epoch flags and rule tables of the plastic synapses in a batch."""
 
-    def __init__(self, flat: Flat, b: CoreBatch, syn: np.ndarray, ax: np.ndarray):
+    def __init__(self, flat: Flat, b: CoreBatch, syn: np.ndarray, src: np.ndarray):
         spec_of_conn = {s.conn: i for i, s in enumerate(flat.learning)}
         conn = flat.conn[syn]
         j = np.nonzero(np.isin(conn, list(spec_of_conn)))[0]
@@ -311,11 +334,11 @@ class _LearningState:
         self.x_gid = (conns[self.x_spec] << 32) + ux[:, 1]
         self.y_gid = (conns[self.y_spec] << 32) + uy[:, 1]
         self.y_root = b.lut[flat.neuron_of[uy[:, 1]]]
-        # which x slots each batch axon feeds
-        pairs = np.unique(np.stack([ax[j], self.ls_x], 1), axis=0)
-        self.axx = pairs[:, 1].copy()
-        self.axx_ptr = np.zeros(len(b.ax_ptr), np.int64)
-        np.cumsum(np.bincount(pairs[:, 0], minlength=len(b.ax_ptr) - 1), out=self.axx_ptr[1:])
+        # which x slots each batch source feeds
+        pairs = np.unique(np.stack([src[j], self.ls_x], 1), axis=0)
+        self.srcx = pairs[:, 1].copy()
+        self.srcx_ptr = np.zeros(len(b.sources) + 1, np.int64)
+        np.cumsum(np.bincount(pairs[:, 0], minlength=len(b.sources)), out=self.srcx_ptr[1:])
         n_x, n_y = len(ux), len(uy)
         self.xs = np.zeros((n_x, 2), np.int64)
         self.ys = np.zeros((n_y, 3), np.int64)
@@ -353,7 +376,7 @@ class _LearningState:
     @property
     def lt_args(self) -> tuple:
         b = self.b
-        return (self.axx_ptr, self.axx, b.fired_t, self.xs, self.x0, self.tx, self.x_last, self.x_spec, self.x_gid,
+        return (self.srcx_ptr, self.srcx, b.fired_t, self.xs, self.x0, self.tx, self.x_last, self.x_spec, self.x_gid,
                 self.ys, self.y0, self.ty, self.y_spec, self.y_gid, self.y_root, self.decay, self.imp, self.frac,
                 self.epoch, self.stoch, self.xhist, self.yhist)  # fmt: skip
 
@@ -364,8 +387,8 @@ class _LearningState:
                 self.x0, self.tx, self.y0, self.ty, self.xhist, self.yhist, self.x_spec, self.y_spec, self.epoch,
                 self.stoch, self.rule_ptr, self.rules, self.wq, b.counters, b.cx_core, b.s_post)  # fmt: skip
 
-    def step(self, t: int, axons: np.ndarray) -> None:
-        K.learn_traces(t, self.b.seed, axons, *self.lt_args)
+    def step(self, t: int, srcs: np.ndarray) -> None:
+        K.learn_traces(t, self.b.seed, srcs, *self.lt_args)
         due = t % self.epoch == 0
         if due.any():
             K.learn_epoch(t, self.b.seed, due, *self.le_args)

@@ -71,33 +71,57 @@ def _bit(i):
     return _ONE << np.uint64(i & 63)
 
 
+# A batch stores its synapses grouped by presynaptic source (a soma of the batch, an input neuron, a soma
+# elsewhere), each source's synapses sorted by target. So the synapses one spike reaches in this batch are
+# one contiguous range (``src_ptr``), and a core's input axon (source, core) is a sub-range of it, found
+# from its first synapse (``ax_start``) and ended by the LAST_OF_AXON bit of its last synapse's target.
+LAST_OF_AXON = np.int32(-(2**31))  # the sign bit of s_post
+POST = np.int32(2**31 - 1)
+
+
 @njit(cache=True, inline="always")
-def _deliver(t, axons, n, ax_ptr, s_post, s_wact, s_delay, Q, qmask, cnt, ax_core):
-    """Add the events of ``axons`` into the delay ring and mark their targets in the slot's bitmap.
-    An axon's synapses all live on its core (``ax_core``), so the events are counted per axon."""
-    D = Q.shape[0]
-    for i in range(n):
-        a = axons[i]
-        for s in range(ax_ptr[a], ax_ptr[a + 1]):
-            p = s_post[s]
-            slot = (t + s_delay[s]) % D
+def _deliver(t, axons, n_axons, starts, srcs, n_srcs, ax_start, src_ptr, s_post, s_wact, s_delay, Q, qmask, cnt,
+             cx_core):  # fmt: skip
+    """Add the events of step t-1 into the delay ring and mark their targets in the slot's bitmap:
+    ``axons`` (input axons named by packets from other actors) and ``srcs`` (sources whose every synapse
+    here is reached: the batch's own somas, a fused input source). Delivery is order-free (integer sums,
+    and a slot's first event marks it whatever the order), so many axons are sorted by their first
+    synapse: in arrival order each one is a cache miss into the synapse arrays, sorted they are read
+    front to back. One loop serves both kinds: a per-event helper taking the arrays cost 5x (reference
+    counts on every call)."""
+    ring = Q.shape[0] - 1  # the ring's length is a power of two
+    for i in range(n_axons):
+        starts[i] = ax_start[axons[i]]
+    if n_axons >= SORT_MIN:
+        sort_keys(starts, n_axons, s_post.shape[0])
+    for i in range(n_axons + n_srcs):
+        whole = i >= n_axons  # a source's whole range, or an axon's sub-range up to LAST_OF_AXON
+        if whole:
+            c = srcs[i - n_axons]
+            s, end = src_ptr[c], src_ptr[c + 1]
+        else:
+            s, end = starts[i], s_post.shape[0]
+        while s < end:
+            x = s_post[s]
+            p = x & POST
+            slot = (t + s_delay[s]) & ring
             q = Q[slot, p]
             Q[slot, p] = q + s_wact[s]
             if q == 0:  # the first event since the slot was cleared (any non-zero sum passed through here)
                 qmask[slot, p >> 6] |= _bit(p)
-        cnt[ax_core[a], CNT_SYN_EVENTS] += ax_ptr[a + 1] - ax_ptr[a]
+            cnt[cx_core[p], CNT_SYN_EVENTS] += 1
+            s += 1
+            if x < 0 and not whole:
+                break
 
 
-SORT_MIN = 1 << 16  # internal events per step from which they are sorted by axon before delivery
+SORT_MIN = 1 << 16  # input axons per step from which they are sorted before delivery
 _DIGIT = 12
 
 
 @njit(cache=True)
-def sort_axons(keys, n, n_keys):
-    """Sort keys[:n] (each in 0..n_keys-1) in place, LSD radix on 12-bit digits. Delivery is order-free
-    (integer sums, and a slot's first event marks it whatever the order), so sorting only changes the
-    memory traffic: with a million events a step, in spike order every event is a cache miss into the
-    synapse arrays; sorted, they are read front to back."""
+def sort_keys(keys, n, n_keys):
+    """Sort keys[:n] (each in 0..n_keys-1) in place, LSD radix on 12-bit digits."""
     if n < 2:
         return
     tmp = np.empty(n, keys.dtype)
@@ -198,13 +222,14 @@ LIVE_NO, LIVE_YES, LIVE_ALWAYS = 0, 1, 2
 
 @njit(cache=True)
 def step(
-    t, seed, axons, n_axons, loop_buf, loop_n, ax_ptr, s_post, s_wact, s_delay, cfg, prm, gid, live, parent,
-    core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, out_ptr, out_slot, out_axon, slot_ptr, out_buf,
-    route_cost, visit, qmask, pokem, ax_core,
+    t, seed, axons, n_axons, loop_buf, loop_n, starts, ax_start, src_ptr, s_post, s_wact, s_delay, cfg, prm, gid,
+    live, parent, core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, soma_src, out_ptr, out_slot,
+    out_axon, slot_ptr, out_buf, route_cost, visit, qmask, pokem,
 ):  # fmt: skip
     """One step of a batch: deliver, update in index order (children before parents), route. Returns the
-    number of somas fired (local indices in spk_buf). Events for cores of this batch are left in loop_buf
-    for the next step's delivery (loop_n[0] of them); the rest are grouped per destination slot in out_buf.
+    number of somas fired (local indices in spk_buf). The fired somas with synapses in this batch are left
+    in loop_buf as sources (loop_n[0] of them) for the next step's delivery; their routes to other actors'
+    cores are grouped per destination slot in out_buf.
 
     Event-driven: a compartment is updated only when it holds state (``live``, one byte each; noisy or
     biased ones may change every step: LIVE_ALWAYS), has input this step, was poked by a child, or must
@@ -213,11 +238,9 @@ def step(
     always come later in index order). The scan walks their set bits in index order, so the
     compartments at rest cost nothing, not even a branch; each counts as an inactive update.
     """
-    _deliver(t, axons, n_axons, ax_ptr, s_post, s_wact, s_delay, Q, qmask, cnt, ax_core)
-    if loop_n[0] >= SORT_MIN:
-        sort_axons(loop_buf, loop_n[0], ax_ptr.shape[0] - 1)
-    _deliver(t, loop_buf, loop_n[0], ax_ptr, s_post, s_wact, s_delay, Q, qmask, cnt, ax_core)
-    sl = t % Q.shape[0]
+    _deliver(t, axons, n_axons, starts, loop_buf, loop_n[0], ax_start, src_ptr, s_post, s_wact, s_delay, Q, qmask,
+             cnt, cx_core)  # fmt: skip
+    sl = t & (Q.shape[0] - 1)
     qrow = Q[sl]
     qm = qmask[sl]
     for k in range(core_ptr.shape[0] - 1):
@@ -333,7 +356,14 @@ def step(
         cnt[k, CNT_MSGS] += route_cost[i, 0]
         cnt[k, CNT_HOPS_EW] += route_cost[i, 1]
         cnt[k, CNT_HOPS_NS] += route_cost[i, 2]
-    loop_n[0] = route_events(spk_buf, n_spk, out_ptr, out_slot, out_axon, slot_ptr, out_buf, loop_buf)
+    n_loop = 0
+    for j in range(n_spk):
+        c = soma_src[spk_buf[j]]
+        if c >= 0:
+            loop_buf[n_loop] = c
+            n_loop += 1
+    loop_n[0] = n_loop
+    route_events(spk_buf, n_spk, out_ptr, out_slot, out_axon, slot_ptr, out_buf)
     return n_spk
 
 
@@ -359,24 +389,18 @@ def translate_axons(cores, lens, ax, base_lut, nax_lut, out):
 
 
 @njit(cache=True)
-def route_events(spk_buf, n_spk, out_ptr, out_slot, out_axon, slot_ptr, out_buf, loop_buf):
-    """Fan fired sources out along their routes: internal events (slot -1) to loop_buf, the rest grouped
-    per destination slot in out_buf with CSR offsets in slot_ptr. Returns the number of internal events."""
+def route_events(spk_buf, n_spk, out_ptr, out_slot, out_axon, slot_ptr, out_buf):
+    """Fan fired sources out along their routes to other actors' cores, grouped per destination slot in
+    out_buf with CSR offsets in slot_ptr."""
     n_slots = slot_ptr.shape[0] - 1
     for k in range(n_slots + 1):
         slot_ptr[k] = 0
-    n_loop = 0
+    if n_slots == 0:
+        return
     for j in range(n_spk):
         i = spk_buf[j]
         for e in range(out_ptr[i], out_ptr[i + 1]):
-            sl = out_slot[e]
-            if sl < 0:
-                loop_buf[n_loop] = out_axon[e]
-                n_loop += 1
-            else:
-                slot_ptr[sl + 1] += 1
-    if n_slots == 0:
-        return n_loop
+            slot_ptr[out_slot[e] + 1] += 1
     for k in range(n_slots):
         slot_ptr[k + 1] += slot_ptr[k]
     fill = slot_ptr[:n_slots].copy()
@@ -384,10 +408,8 @@ def route_events(spk_buf, n_spk, out_ptr, out_slot, out_axon, slot_ptr, out_buf,
         i = spk_buf[j]
         for e in range(out_ptr[i], out_ptr[i + 1]):
             sl = out_slot[e]
-            if sl >= 0:
-                out_buf[fill[sl]] = out_axon[e]
-                fill[sl] += 1
-    return n_loop
+            out_buf[fill[sl]] = out_axon[e]
+            fill[sl] += 1
 
 
 # ---------------------------------------------------------------------------------------------- learning
@@ -414,9 +436,9 @@ def _impulse(x, imp, frac, stochastic, seed, kind, tgid, t):
 def learn_traces(
     t,
     seed,
-    axons,
-    axx_ptr,
-    axx,
+    srcs,
+    srcx_ptr,
+    srcx,
     fired_t,
     xs,
     x0,
@@ -438,8 +460,9 @@ def learn_traces(
     xhist,
     yhist,
 ):
-    """Per-step trace bookkeeping: decay, pre impulses for the axons delivered at t, post impulses for
-    the somas that fired at t, and the within-epoch history the rules sample (decay, then impulse)."""
+    """Per-step trace bookkeeping: decay, pre impulses for the sources (``srcs``, batch source ids) delivered
+    at t, post impulses for the somas that fired at t, and the within-epoch history the rules sample
+    (decay, then impulse)."""
     for s in range(xs.shape[0]):
         sp = x_spec[s]
         for k in range(2):
@@ -448,11 +471,11 @@ def learn_traces(
         sp = y_spec[s]
         for k in range(3):
             ys[s, k] = _decay_trace(ys[s, k], decay[sp, 2 + k], stoch[sp], seed, 2 + k, y_gid[s], t)
-    for i in range(axons.shape[0]):
-        a = axons[i]
-        for e in range(axx_ptr[a], axx_ptr[a + 1]):
-            s = axx[e]
-            if x_last[s] == t:  # one pre neuron reaches several cores of a batch: one impulse per step
+    for i in range(srcs.shape[0]):
+        c = srcs[i]
+        for e in range(srcx_ptr[c], srcx_ptr[c + 1]):
+            s = srcx[e]
+            if x_last[s] == t:  # a remote pre neuron's axons into several cores of a batch: one impulse a step
                 continue
             x_last[s] = t
             sp = x_spec[s]
@@ -624,7 +647,7 @@ def learn_epoch(
                 s_delay[s] = _requantize(acc, 0, 0, 62, stoch[sp], seed, stream, ls_gid[j], t)
             else:
                 s_tag[s] = _requantize(acc, 0, -255, 255, stoch[sp], seed, stream, ls_gid[j], t)
-        cnt[cx_core[s_post[s]], CNT_LEARN] += 1
+        cnt[cx_core[s_post[s] & POST], CNT_LEARN] += 1
     for s in range(x0.shape[0]):
         if due[x_spec[s]]:
             x0[s] = 0
@@ -636,42 +659,41 @@ def learn_epoch(
 
 
 @njit(cache=True)
-def run_block(t0, n, seed, in_ptr, in_src, port_ptr, port_ax, ext, S, learning, LT, LE, epoch, due, spk_ptr, spk_out):
+def run_block(t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT, LE, epoch, due, spk_ptr, spk_out):
     """Up to ``n`` steps from t0 in one call, for a batch whose only input is a source known in advance
-    (``in_src[in_ptr[s]:in_ptr[s+1]]``: the source's local ids firing at step t0 + s; ``port_ptr/port_ax``:
-    their batch axons). ``S`` is ``step``'s argument tuple after (t, seed, axons, n_axons); ``LT`` / ``LE``
-    those of learn_traces / learn_epoch after their leading (t, seed, axons) / (t, seed, due).
+    (``in_src[in_ptr[s]:in_ptr[s+1]]``: the source's local ids firing at step t0 + s; ``port_src``: their
+    batch source ids, -1 for one without synapses here). ``S`` is ``step``'s argument tuple after (t, seed,
+    axons, n_axons); ``LT`` / ``LE`` those of learn_traces / learn_epoch after their leading (t, seed, srcs) /
+    (t, seed, due).
 
     The fired somas of step t0 + s are spk_out[spk_ptr[s]:spk_ptr[s+1]]. Stops early (returns the number of
     steps done) when spk_out could not hold one more step's worth, so the caller can drain and go on.
     Identical to calling ``step`` (and the learning kernels) once per step: it is that, without Python in
     between.
     """
-    loop_buf, loop_n, spk_buf = S[0], S[1], S[18]
+    loop_buf, loop_n, spk_buf = S[0], S[1], S[20]
     n_cx = spk_buf.shape[0]
     spk_ptr[0] = 0
     for s in range(n):
         if spk_ptr[s] + n_cx > spk_out.shape[0]:
             return s
         t = t0 + s
-        m = 0
+        m = loop_n[0]  # the batch's own sources of step t - 1, then the input neurons firing for t
         for k in range(in_ptr[s], in_ptr[s + 1]):
-            g = in_src[k]
-            for e in range(port_ptr[g], port_ptr[g + 1]):
-                ext[m] = port_ax[e]
+            c = port_src[in_src[k]]
+            if c >= 0:
+                loop_buf[m] = c
                 m += 1
-        nl = 0
-        if learning:  # the pre traces see the internal events too: keep them before step() reuses loop_buf
-            nl = loop_n[0]
-            for k in range(nl):
-                ext[m + k] = loop_buf[k]
-        n_spk = step(t, seed, ext, m, *S)
+        loop_n[0] = m
+        if learning:  # the pre traces see every delivered source: keep them before step() reuses loop_buf
+            ext[:m] = loop_buf[:m]
+        n_spk = step(t, seed, ext[:0], 0, *S)
         base = spk_ptr[s]
         for j in range(n_spk):
             spk_out[base + j] = spk_buf[j]
         spk_ptr[s + 1] = base + n_spk
         if learning:
-            learn_traces(t, seed, ext[: m + nl], *LT)
+            learn_traces(t, seed, ext[:m], *LT)
             any_due = False
             for k in range(epoch.shape[0]):
                 due[k] = t % epoch[k] == 0

@@ -23,11 +23,10 @@ class PortRouter:
         dst = mapping.out_core[idx]
         self.outbox = Outbox(dst.tolist())
         slot = self.outbox.slot_of()
-        self.out_slot = np.array([slot[c] for c in dst.tolist()], np.int64)
+        self.out_slot = np.array([slot[c] for c in dst.tolist()], np.int32)
         self.out_axon = mapping.out_axon[idx].astype(np.uint32)
         self.slot_ptr = np.zeros(len(self.outbox.cores) + 1, np.int64)
         self.out_buf = np.zeros(len(idx), np.uint32)
-        self._loop = np.zeros(1, np.int64)
 
     def group_outputs(self, me: int, actor_of_core: np.ndarray) -> None:
         self.outbox.group(me, actor_of_core, self.out_slot)
@@ -37,8 +36,7 @@ class PortRouter:
         the input neurons that spike."""
         if local.size == 0:
             return {}
-        K.route_events(local, len(local), self.out_ptr, self.out_slot, self.out_axon, self.slot_ptr, self.out_buf,
-                       self._loop)  # fmt: skip
+        K.route_events(local, len(local), self.out_ptr, self.out_slot, self.out_axon, self.slot_ptr, self.out_buf)
         return self.outbox.packets(t, self.slot_ptr, self.out_buf)
 
 
