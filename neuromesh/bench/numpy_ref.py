@@ -4,9 +4,12 @@ The targets of the engine issue are quoted against "plain numpy on this machine"
 event-driven integer loop, int32 state, ~25 numpy calls a step). This VM's speed drifts by 2x from
 hour to hour, so a figure from the notes cannot be compared with one measured today; this loop can.
 It knows only what the benchmark workloads use: point CUBA neurons of one prototype, no bias, no
-refractoriness, synaptic delay 0 (one step), input spikes acting at their own step. It keeps state in
-int32 without the 24-bit wrap, as the peers' loop did, so its spikes equal the engine's only while
-|u| stays below 2^23 (tests/test_bench_numpy_ref.py checks that they do on B1).
+refractoriness, synaptic delay 0 (one step), input spikes acting at their own step. Like the peers'
+loop it has no 24-bit wrap of u and no saturation of v, and by default keeps state in int32, so its
+spikes equal the engine's only while |u| < 2^23 and |v| * (4096 - dv) < 2^31. They do on B1 and B3
+(tests/test_bench.py). Our B2 runs away (docs/engine.md): from step 254 some v * 3891 passes -2^31,
+and from step 343 the int32 loop's spikes differ (by one neuron at first); with int64 state it
+matches the engine for all 1000 steps.
 """
 
 from __future__ import annotations
@@ -45,7 +48,8 @@ def _prototype(flat, gids: np.ndarray) -> tuple[int, int, int]:
     return int(du[0]), int(dv[0]), int(vth[0])
 
 
-def run_numpy(net: Network, schedule: SpikeSchedule, steps: int) -> RefResult:
+def run_numpy(net: Network, schedule: SpikeSchedule, steps: int, dtype=np.int32) -> RefResult:
+    """``dtype`` int32 is the peers' fastest variant; int64 cannot overflow in u * (4096 - du)."""
     flat = flatten(net)
     if flat.n_syn and flat.delay.max() != 0:
         raise ValueError("numpy reference: every synapse needs delay 0")
@@ -58,17 +62,18 @@ def run_numpy(net: Network, schedule: SpikeSchedule, steps: int) -> RefResult:
     ptr = np.zeros(n + 1, np.int64)
     np.cumsum(np.bincount(flat.pre, minlength=n), out=ptr[1:])
     inputs = schedule.gids_by_step(net, steps)
-    fu, fv = np.int32(4096 - du), np.int32(4096 - dv)
-    u = np.zeros(n, np.int32)
-    v = np.zeros(n, np.int32)
-    tmp = np.empty(n, np.int32)
+    fu, fv = dtype(4096 - du), dtype(4096 - dv)
+    sign = np.iinfo(dtype).bits - 1
+    u = np.zeros(n, dtype)
+    v = np.zeros(n, dtype)
+    tmp = np.empty(n, dtype)
     fired = np.zeros(0, np.int64)
     spikes: list[np.ndarray] = []
     events = 0
 
-    def decay(x: np.ndarray, f: np.int32) -> None:  # x <- trunc(x * f / 4096), in place
+    def decay(x: np.ndarray, f) -> None:  # x <- trunc(x * f / 4096), in place
         np.multiply(x, f, out=x)
-        np.right_shift(x, 31, out=tmp)
+        np.right_shift(x, sign, out=tmp)
         np.bitwise_and(tmp, 4095, out=tmp)
         np.add(x, tmp, out=x)
         np.right_shift(x, 12, out=x)
@@ -82,7 +87,7 @@ def run_numpy(net: Network, schedule: SpikeSchedule, steps: int) -> RefResult:
         if total:
             starts = np.repeat(ptr[src] - np.cumsum(lens) + lens, lens)
             idx = starts + np.arange(total)
-            u += np.bincount(post[idx], weights=w[idx], minlength=n).astype(np.int32)
+            u += np.bincount(post[idx], weights=w[idx], minlength=n).astype(dtype)
             events += total
         decay(v, fv)
         v += u

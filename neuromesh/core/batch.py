@@ -59,7 +59,7 @@ class CoreBatch:
         lut = np.full(flat.n, -1, np.int64)
         lut[self.gids] = np.arange(n)
         self.lut = lut
-        self.cx_core = np.repeat(np.arange(len(cores)), [len(mapping.cores_gids[c]) for c in cores]).astype(np.int64)
+        self.cx_core = np.repeat(np.arange(len(cores)), [len(mapping.cores_gids[c]) for c in cores]).astype(np.int32)
         prm = flat.params[:, self.gids].copy()
         for row in (P["child_a"], P["child_b"]):
             has = prm[row] >= 0
@@ -203,7 +203,7 @@ class CoreBatch:
             self.s_delay, self.cfg, self.prm, self.gids, self.live, self.parent, self.core_ptr, self.u, self.v,
             self.ref, self.Q, self.val, self.spk, self.spk_buf, self.fired_t, self.counters, self.cx_core,
             self.soma_src, self.out_ptr, self.out_slot, self.out_axon, self.slot_ptr, self.out_buf, self.route_cost,
-            self.visit, self.qmask, self.pokem,
+            self.visit, self.qmask, self.pokem, np.zeros(len(cores), np.int64),
         )  # fmt: skip
 
     # ------------------------------------------------------------------ blocks of steps

@@ -81,14 +81,15 @@ POST = np.int32(2**31 - 1)
 
 @njit(cache=True, inline="always")
 def _deliver(t, axons, n_axons, starts, srcs, n_srcs, ax_start, src_ptr, s_post, s_wact, s_delay, Q, qmask, cnt,
-             cx_core):  # fmt: skip
+             cx_core, syn_ev):  # fmt: skip
     """Add the events of step t-1 into the delay ring and mark their targets in the slot's bitmap:
     ``axons`` (input axons named by packets from other actors) and ``srcs`` (sources whose every synapse
     here is reached: the batch's own somas, a fused input source). Delivery is order-free (integer sums,
     and a slot's first event marks it whatever the order), so many axons are sorted by their first
     synapse: in arrival order each one is a cache miss into the synapse arrays, sorted they are read
     front to back. One loop serves both kinds: a per-event helper taking the arrays cost 5x (reference
-    counts on every call)."""
+    counts on every call). Events are counted per core in ``syn_ev`` first: one short row stays in L1,
+    the counter table's column would not (measured on B2: 26 -> 15 ms for 2.4M events)."""
     ring = Q.shape[0] - 1  # the ring's length is a power of two
     for i in range(n_axons):
         starts[i] = ax_start[axons[i]]
@@ -109,10 +110,13 @@ def _deliver(t, axons, n_axons, starts, srcs, n_srcs, ax_start, src_ptr, s_post,
             Q[slot, p] = q + s_wact[s]
             if q == 0:  # the first event since the slot was cleared (any non-zero sum passed through here)
                 qmask[slot, p >> 6] |= _bit(p)
-            cnt[cx_core[p], CNT_SYN_EVENTS] += 1
+            syn_ev[cx_core[p]] += 1
             s += 1
             if x < 0 and not whole:
                 break
+    for k in range(syn_ev.shape[0]):
+        cnt[k, CNT_SYN_EVENTS] += syn_ev[k]
+        syn_ev[k] = 0
 
 
 SORT_MIN = 1 << 16  # input axons per step from which they are sorted before delivery
@@ -224,7 +228,7 @@ LIVE_NO, LIVE_YES, LIVE_ALWAYS = 0, 1, 2
 def step(
     t, seed, axons, n_axons, loop_buf, loop_n, starts, ax_start, src_ptr, s_post, s_wact, s_delay, cfg, prm, gid,
     live, parent, core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, soma_src, out_ptr, out_slot,
-    out_axon, slot_ptr, out_buf, route_cost, visit, qmask, pokem,
+    out_axon, slot_ptr, out_buf, route_cost, visit, qmask, pokem, syn_ev,
 ):  # fmt: skip
     """One step of a batch: deliver, update in index order (children before parents), route. Returns the
     number of somas fired (local indices in spk_buf). The fired somas with synapses in this batch are left
@@ -239,7 +243,7 @@ def step(
     compartments at rest cost nothing, not even a branch; each counts as an inactive update.
     """
     _deliver(t, axons, n_axons, starts, loop_buf, loop_n[0], ax_start, src_ptr, s_post, s_wact, s_delay, Q, qmask,
-             cnt, cx_core)  # fmt: skip
+             cnt, cx_core, syn_ev)  # fmt: skip
     sl = t & (Q.shape[0] - 1)
     qrow = Q[sl]
     qm = qmask[sl]
