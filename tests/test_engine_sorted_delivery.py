@@ -1,4 +1,4 @@
-"""Sorted delivery: a step with many input axons delivers them in synapse order; results must not change."""
+"""Delivery from synapses grouped by source: sorted input axons, and batches with no synapses at all."""
 
 import numpy as np
 import pytest
@@ -52,3 +52,15 @@ def test_a_step_with_more_input_axons_than_the_sort_threshold_matches_the_refere
         into_b = np.array([int((np.array(half)[c] == b).sum()) if side[i] != b else 0 for i, c in enumerate(reach)])
         busiest = max(busiest, int((fired @ into_b).max()))
     assert busiest >= K.SORT_MIN  # so at least one step took the sorted path
+
+
+def test_a_batch_without_synapses_fed_by_an_input_that_reaches_nothing():
+    net = Network(name="bare", seed=1)
+    net.input("kick", 3)
+    net.group("g", 4, Compartment(du=100, dv=100, vth=1, bias=50, bias_exp=6))  # fires on its bias alone
+    sched = SpikeSchedule()
+    sched.add(net, "kick", [1, 2, 5], [0, 2, 1])
+    probe_everything(net)
+    r = run_local(net, 12, schedule=sched)
+    assert r.counters[:, K.CNT_SPIKES].sum() > 0 and r.counters[:, K.CNT_SYN_EVENTS].sum() == 0
+    assert_matches_reference(net, sched, 12, r)

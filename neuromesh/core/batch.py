@@ -64,7 +64,8 @@ class CoreBatch:
         for row in (P["child_a"], P["child_b"]):
             has = prm[row] >= 0
             prm[row, has] = lut[prm[row, has]]
-        self.prm = np.ascontiguousarray(prm.T)  # (n, rows): one compartment's parameters are adjacent
+        # (n, rows): one compartment's parameters are adjacent; int32 (every field fits) halves the lines read
+        self.prm = np.ascontiguousarray(prm.T, dtype=np.int32)
         # the compact config of the fast paths (kernel.C_*): point neurons, leaves, and the rest (_general)
         general = (prm[P["child_a"]] >= 0) | (prm[P["is_root"]] == 0) | (prm[P["noise_target"]] != 0)
         leaf = (prm[P["child_a"]] < 0) & (prm[P["is_root"]] == 0) & (prm[P["noise_target"]] == 0)
@@ -74,7 +75,7 @@ class CoreBatch:
         path = np.where(leaf, leaf_kind, np.where(general, K.C_TREE, K.C_POINT))
         self.cfg = np.ascontiguousarray(
             np.stack([prm[P[k]] for k in ("du", "dv", "vth", "bias", "refract", "vmin", "vmax")] + [path], 1),
-            dtype=np.int64,
+            dtype=np.int32,
         )
         sizes = [len(mapping.cores_gids[c]) for c in cores]
         self.core_ptr = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
@@ -181,7 +182,8 @@ class CoreBatch:
         self.v = np.zeros(n, np.int64)
         self.ref = np.zeros(n, np.int64)
         ring = 1 << self.max_delay.bit_length()  # slots for t .. t + max_delay, a power of two: a mask, no division
-        self.Q = np.zeros((ring, n), np.int64)
+        # int32: q is read modulo 2^22 (kernel: wrap to Q_BITS), and int32 sums wrap modulo 2^32
+        self.Q = np.zeros((ring, n), np.int32)
         # the kernel's bitmaps (64 compartments a word): who to visit next step, who has input per delay slot,
         # who was poked by a child this step; compartments that may change every step are always visited
         words = (n + 63) // 64
@@ -213,8 +215,8 @@ class CoreBatch:
         for g in source_gids.tolist():
             if any(int(c) not in self.axon_base for c in mapping.routes(g)[0]):
                 return False
-        k = np.searchsorted(self.sources, source_gids)
-        found = (k < len(self.sources)) & (self.sources[np.minimum(k, len(self.sources) - 1)] == source_gids)
+        k = np.minimum(np.searchsorted(self.sources, source_gids), max(0, len(self.sources) - 1))
+        found = self.sources[k] == source_gids if len(self.sources) else np.zeros(len(source_gids), bool)
         self._port_src = np.where(found, k, -1).astype(np.int64)  # batch source id of each port (-1: no synapses)
         self.loop_buf = np.zeros(len(self.loop_buf) + len(source_gids), np.int64)  # own somas + the ports
         self._step_args = (self.loop_buf,) + self._step_args[1:]

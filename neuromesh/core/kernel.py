@@ -252,7 +252,8 @@ def step(
     n_spk = 0
     for wi in range(visit.shape[0]):
         poked = pokem[wi]  # this word's pokes: from earlier words, then from its own children below
-        m = visit[wi] | qm[wi] | poked
+        fed = qm[wi]  # who has input: a non-zero slot always has its bit (set by its first event)
+        m = visit[wi] | fed | poked
         qm[wi] = 0
         pokem[wi] = 0
         keep = np.uint64(0)
@@ -260,14 +261,14 @@ def step(
             i = wi * 64 + np.int64(trailing_zeros(m))
             m &= m - _ONE
             lv = live[i]
-            q = qrow[i]
+            q = 0
+            if fed & _bit(i):  # the slot is read only where it was written: most visits skip a cold row
+                q = _wrap(qrow[i], fx.Q_BITS)
+                qrow[i] = 0
             if lv == LIVE_NO and q == 0 and not (poked & _bit(i)):
                 val[i] = 0
                 spk[i] = False
                 continue
-            if q != 0:
-                q = _wrap(q, fx.Q_BITS)
-                qrow[i] = 0
             g = cfg[i, C_GENERAL]
             pk = -1  # the parent this update pokes
             f = 0
