@@ -111,10 +111,12 @@ class CoreBatch:
         ax = np.searchsorted(wire_keys, mapping.core_of[flat.post[syn]] * n_gids + pre)
         id_dtype = np.int32 if flat.n_syn < 2**31 else np.int64
         self.syn_ids = syn.astype(id_dtype) if keep_ids else np.zeros(0, id_dtype)  # global ids, kernel order
-        self.sources, src = np.unique(pre, return_inverse=True)  # gids of the presynaptic sources, batch id
+        sources, src = np.unique(pre, return_inverse=True)  # gids of the presynaptic sources, batch id
         src = src.ravel()
-        self.src_ptr = np.zeros(len(self.sources) + 1, np.int64)
-        np.cumsum(np.bincount(src, minlength=len(self.sources)), out=self.src_ptr[1:])
+        self.src_ptr = np.zeros(len(sources) + 1, np.int32 if len(syn) < 2**31 else np.int64)
+        np.cumsum(np.bincount(src, minlength=len(sources)), out=self.src_ptr[1:])
+        inputs = np.nonzero(flat.is_input[sources])[0]  # the sources a fused input unit may feed (bind_source)
+        self._input_sources = (sources[inputs], inputs)
         first = np.ones(len(syn), bool)
         first[1:] = ax[1:] != ax[:-1]
         last = np.ones(len(syn), bool)
@@ -135,8 +137,8 @@ class CoreBatch:
         self.s_tag = np.zeros(len(syn) if any("t" in s.rules for s in flat.learning) else 0, np.int16)
         # the batch source id of each compartment (-1: a soma without synapses here, or not a soma)
         self.soma_src = np.full(n, -1, np.int64)
-        here = lut[self.sources] >= 0
-        self.soma_src[lut[self.sources[here]]] = np.nonzero(here)[0]
+        here = lut[sources] >= 0
+        self.soma_src[lut[sources[here]]] = np.nonzero(here)[0]
 
         # routes of this batch's somas: inside the batch (slot -1, batch axon id) or to another core
         is_root = prm[P["is_root"]] == 1
@@ -215,9 +217,12 @@ class CoreBatch:
         for g in source_gids.tolist():
             if any(int(c) not in self.axon_base for c in mapping.routes(g)[0]):
                 return False
-        k = np.minimum(np.searchsorted(self.sources, source_gids), max(0, len(self.sources) - 1))
-        found = self.sources[k] == source_gids if len(self.sources) else np.zeros(len(source_gids), bool)
-        self._port_src = np.where(found, k, -1).astype(np.int64)  # batch source id of each port (-1: no synapses)
+        gids, ids = self._input_sources  # the batch source id of each port (-1: no synapses here)
+        self._port_src = np.full(len(source_gids), -1, np.int64)
+        if len(gids):
+            k = np.minimum(np.searchsorted(gids, source_gids), len(gids) - 1)
+            found = gids[k] == source_gids
+            self._port_src[found] = ids[k[found]]
         self.loop_buf = np.zeros(len(self.loop_buf) + len(source_gids), np.int64)  # own somas + the ports
         self._step_args = (self.loop_buf,) + self._step_args[1:]
         self._ext = np.zeros(len(self.loop_buf), np.int64)
@@ -238,8 +243,8 @@ class CoreBatch:
     def synapse_bytes(self) -> int:
         """Bytes of every array that grows with synapses, axons, sources or routes (not with compartments)."""
         return sum(a.nbytes for a in (self.s_post, self.s_w, self.s_wact, self.s_delay, self.s_tag, self.syn_ids,
-                                      self.ax_start, self._ax_src, self.src_ptr, self.sources, self.out_slot,
-                                      self.out_axon, self.out_buf))  # fmt: skip
+                                      self.ax_start, self._ax_src, self.src_ptr, *self._input_sources,
+                                      self.out_slot, self.out_axon, self.out_buf))  # fmt: skip
 
     # ------------------------------------------------------------------ the step
     def check(self, t: int, packets: Sequence[Packet]) -> np.ndarray:
@@ -339,8 +344,8 @@ class _LearningState:
         # which x slots each batch source feeds
         pairs = np.unique(np.stack([src[j], self.ls_x], 1), axis=0)
         self.srcx = pairs[:, 1].copy()
-        self.srcx_ptr = np.zeros(len(b.sources) + 1, np.int64)
-        np.cumsum(np.bincount(pairs[:, 0], minlength=len(b.sources)), out=self.srcx_ptr[1:])
+        self.srcx_ptr = np.zeros(len(b.src_ptr), np.int64)
+        np.cumsum(np.bincount(pairs[:, 0], minlength=len(b.src_ptr) - 1), out=self.srcx_ptr[1:])
         n_x, n_y = len(ux), len(uy)
         self.xs = np.zeros((n_x, 2), np.int64)
         self.ys = np.zeros((n_y, 3), np.int64)
