@@ -6,8 +6,11 @@ inside the kernel). Both give bit-identical results because every compartment, s
 is identified by its global id, not by its position in the batch.
 
 ``step(t, packets)`` is the whole contract: the packets emitted at step t-1 by every sender go in, the
-state advances by one step, and one list of (destination core, axon ids) comes out. No clocks, no I/O,
-no event loop. Packets are validated before anything is touched.
+state advances by one step, and the packets of step t come out, one per receiving actor. No clocks, no
+I/O, no event loop. Packets are validated before anything is touched.
+
+Synapses are stored grouped by presynaptic source (kernel.LAST_OF_AXON says how), so a spike's synapses
+in the batch are one contiguous range whatever the number of cores they reach.
 """
 
 from __future__ import annotations
@@ -47,7 +50,8 @@ _NO_LEARNING = (
 
 class CoreBatch:
     def __init__(self, flat: Flat, mapping: Mapping, cores: Sequence[int], keep_ids: bool = True):
-        """``keep_ids``: keep each synapse's global id (4 bytes a synapse), which weight probes need."""
+        """``keep_ids``: keep each synapse's global id and mantissa (6 bytes a synapse), which weight probes
+        need (learning keeps the mantissas anyway)."""
         cores = sorted(int(c) for c in cores)
         bad = [c for c in cores if not 0 <= c < mapping.n_cores]
         if bad or not cores:
@@ -140,7 +144,7 @@ class CoreBatch:
         here = lut[sources] >= 0
         self.soma_src[lut[sources[here]]] = np.nonzero(here)[0]
 
-        # routes of this batch's somas: inside the batch (slot -1, batch axon id) or to another core
+        # routes of this batch's somas, one per destination core (mapping.routes)
         is_root = prm[P["is_root"]] == 1
         out_ptr = np.zeros(n + 1, np.int64)
         dst, axn = [], []
