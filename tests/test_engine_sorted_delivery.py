@@ -64,3 +64,20 @@ def test_a_batch_without_synapses_fed_by_an_input_that_reaches_nothing():
     r = run_local(net, 12, schedule=sched)
     assert r.counters[:, K.CNT_SPIKES].sum() > 0 and r.counters[:, K.CNT_SYN_EVENTS].sum() == 0
     assert_matches_reference(net, sched, 12, r)
+
+
+def test_an_accumulator_sum_past_2_to_the_32_wraps_like_the_reference():
+    # Q is int32: 3000 events of ~2^21 into one compartment in one step pass 2^32, and only the sum
+    # modulo 2^22 may matter (loihi-model.md: the dendritic accumulator wraps at 22 bits)
+    n = 3000
+    net = Network(name="wrap", seed=1)
+    net.input("kick", n)
+    net.group("g", 1, Compartment(du=4095, dv=4095, vth=100))
+    net.connect("kick", "g", w=254, kind="edges", pre=np.arange(n), post=np.zeros(n, int), weight_exp=7, name="in")
+    sched = SpikeSchedule()
+    sched.add(net, "kick", np.ones(n, int), np.arange(n))
+    sched.add(net, "kick", np.full(n - 7, 2), np.arange(n - 7))
+    probe_everything(net)
+    r = run_local(net, 4, schedule=sched)
+    assert abs(int(r.probes["g.soma:u"].values[:2].min())) > 0  # the wrapped sums reached u
+    assert_matches_reference(net, sched, 4, r)
