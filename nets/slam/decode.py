@@ -4,7 +4,8 @@
   100 ms by default); cell i stands for i x 5 degrees.
 * map: for every allocentric direction k (cell k stands for (k + 1/2) x 5 degrees) the level whose
   place -> map weight is largest, if it exceeds the map neurons' read-out threshold; each such direction
-  becomes a point at that level's centre distance, rasterised on the 20 x 20 grid over 4 m x 4 m.
+  becomes a point at a distance read from the levels around it (``map_ranges``), rasterised on the
+  20 x 20 grid over 4 m x 4 m.
 * distributions: HD, OL and BI spike counts over a window, restricted to the headings around the HD
   bump, summarised as circular Gaussians (mean, std); the optimal product of the HD and OL Gaussians is
   the paper's eqs. (3)-(4).
@@ -61,12 +62,47 @@ def map_levels(weights: np.ndarray, n_levels: int, threshold: int) -> np.ndarray
     return lev
 
 
+def map_ranges(levels: np.ndarray, bins: DepthBins) -> np.ndarray:
+    """A distance per direction (NaN where unlearned), finer than the level's centre.
+
+    A level is 35 cm deep, so its centre can put a wall 17 cm off, nearly a grid cell. Where the level
+    changes between neighbouring directions, a continuous surface crosses that level's edge. So within a
+    run of directions at one level, with learned levels on both sides:
+    * between a nearer and a farther level, the distance goes linearly from one edge to the other;
+    * between two farther levels, it is a flat wall whose nearest point is the run's middle, and which
+      reaches the far edge b where the run ends: r = b cos(w / 2) / cos(angle from the middle), for a
+      run w wide. A run too wide for one wall inside the level (b cos(w / 2) below the near edge) spans
+      a corner, and keeps the centre;
+    * otherwise (nearer levels on both sides, an unlearned neighbour) the level's centre.
+    Checked on hand-made profiles in tests/test_slam_decode.py; docs/slam.md has what it does to the IoU."""
+    levels = np.asarray(levels)
+    n = len(levels)
+    edges = np.asarray(bins.level_edges, dtype=float)
+    r = np.where(levels >= 0, level_centres(bins)[np.maximum(levels, 0)], np.nan)
+    width = 2 * np.pi / n
+    starts = np.nonzero(levels != np.roll(levels, 1))[0]  # none: one level all round, nothing to read
+    for s, e in zip(starts, np.roll(starts, -1), strict=True):
+        lev, run = levels[s], (e - s) % n
+        before, after = levels[(s - 1) % n], levels[e % n]
+        if lev < 0 or before < 0 or after < 0:
+            continue
+        i = (s + np.arange(run)) % n
+        pos = (np.arange(run) + 0.5) / run
+        lo, hi = edges[lev], edges[lev + 1]
+        if before != after:
+            a, b = (hi if before > lev else lo), (hi if after > lev else lo)
+            r[i] = a + (b - a) * pos
+        elif before > lev and hi * np.cos(run * width / 2) >= lo:
+            r[i] = hi * np.cos(run * width / 2) / np.cos((pos - 0.5) * run * width)
+    return r
+
+
 def map_points(levels: np.ndarray, bins: DepthBins, origin=(0.0, 0.0)) -> np.ndarray:
     """World (x, y) points of the learned directions (map frame = the robot's initial heading)."""
-    k = np.nonzero(levels >= 0)[0]
+    r = map_ranges(levels, bins)
+    k = np.nonzero(np.isfinite(r))[0]
     ang = (k + 0.5) * 2 * np.pi / len(levels)
-    r = level_centres(bins)[levels[k]]
-    return np.stack([origin[0] + r * np.cos(ang), origin[1] + r * np.sin(ang)], axis=1)
+    return np.stack([origin[0] + r[k] * np.cos(ang), origin[1] + r[k] * np.sin(ang)], axis=1)
 
 
 @dataclass(frozen=True)
