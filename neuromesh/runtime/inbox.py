@@ -53,8 +53,10 @@ class Inbox:
         self.check(p)
         got = self._pending.setdefault(p.step, {})
         got[p.src] = p
-        if self._waiter is not None and p.step == self._want and len(got) == self._needed(p.step):
-            self._waiter.set_result(None)
+        w = self._waiter
+        if w is not None and p.step == self._want and len(got) == self._needed(p.step):
+            if not w.done():  # a waiter cancelled by a stopping run is simply dropped
+                w.set_result(None)
             self._waiter = None
 
     def ready(self, step: int) -> bool:

@@ -44,6 +44,7 @@ from ..trace.run import WorkerTrace
 from ..transport import keys
 from ..transport.control import ControlError, Job, WorkerResult, parse_command
 from ..transport.membership import Membership
+from ..transport.pump import PumpLoop
 from ..transport.session import session as zenoh_session
 from ..transport.zenoh_config import DEFAULT_LEASE_MS, mesh_config
 from ..transport.zenoh_transport import MeshAbort, ZenohTransport
@@ -146,7 +147,8 @@ class Worker:
 
     # ------------------------------------------------------------------ the run
     def run(self) -> int:
-        return asyncio.run(self._main())
+        with asyncio.Runner(loop_factory=PumpLoop) as runner:  # the transport receives on this loop's thread
+            return runner.run(self._main())
 
     async def _main(self) -> int:
         loop = asyncio.get_running_loop()

@@ -7,9 +7,11 @@ that worker has sent its packet of the step, then go out as one envelope on
 and must be neither dropped nor batched behind others). Holding them costs nothing in steps: a
 receiver needs every packet of step t anyway before it may start t + 1.
 
-Receiving (zenoh's callback thread). Each envelope is decoded and checked against the plan right
-there, so the event loop is woken at most once per *completed* step (all workers that send here have
-delivered it), through one ``call_soon_threadsafe``; the loop then only files packets into inboxes.
+Receiving (the event-loop thread). Envelopes queue in a zenoh FIFO channel; the worker's loop
+(``pump.PumpLoop``) takes them whenever it would otherwise sleep, blocking on the channel itself
+when there is nothing else to do, so no Python callback thread and no loop wake-up sit between a
+socket and an inbox (pump.py has the measurements). Each envelope is decoded and checked against the
+plan, and a *completed* step (all workers that send here have delivered it) is filed into inboxes.
 Checks, in order (docs/wire.md has the table):
 
   rejected, counted, logged once per sender, the run goes on (a legitimate envelope still arrives):
@@ -36,7 +38,6 @@ from __future__ import annotations
 import asyncio
 import bisect
 import logging
-import threading
 from collections import Counter, deque
 from collections.abc import Callable
 
@@ -53,6 +54,8 @@ from .envelope import EnvelopeError, decode, encode
 log = logging.getLogger(__name__)
 
 HISTORY = 256  # steps for which accepted envelopes are remembered, to tell replays from forgeries
+FIFO = 4096  # envelopes the channel holds before zenoh's rx thread waits (no peer is > WINDOW steps ahead)
+WAKE = "wake"  # the key chunk of the session-local samples that interrupt a blocked wait (pump.py)
 
 
 class MeshAbort(RuntimeError):
@@ -148,15 +151,13 @@ class ZenohTransport:
             )
             for w in self.receivers
         }
-        # receive side (callback thread, under _lock)
-        self._lock = threading.Lock()
+        # receive side (loop thread)
         self._next = self._first_due(0)
         self._pending: dict[int, dict[int, list]] = {}
         self._seen: dict[tuple[int, int], bytes] = {}  # accepted envelopes of the last HISTORY steps
         self._seen_order: deque = deque()
         self._last_from: dict[int, int] = {}
         self._ready: deque = deque()
-        self._scheduled = False
         self._closed = False
         self._aborted = False
         self._logged: set[str] = set()
@@ -164,7 +165,13 @@ class ZenohTransport:
         self.rejected: Counter = Counter()
         self.rejected_by_sender: Counter = Counter()
         self.envelopes_sent = self.bytes_sent = self.envelopes_received = self.bytes_received = 0
-        self._sub = session.declare_subscriber(keys.spikes(run, me, "*"), self._on_sample)
+        self._wake_key = keys.spikes(run, me, WAKE)
+        self._wake = session.declare_publisher(self._wake_key, allowed_destination=zenoh.Locality.SESSION_LOCAL)
+        self._sub = session.declare_subscriber(keys.spikes(run, me, "*"), zenoh.handlers.FifoChannel(FIFO))
+        self._pump = getattr(loop, "pump", None)
+        if self._pump is None:
+            raise TypeError("ZenohTransport needs the loop of pump.PumpLoop (it receives on the loop thread)")
+        self._pump.attach(self)
 
     # ------------------------------------------------------------------ sending (loop thread)
     def send(self, dst: int, packet: Packet) -> None:
@@ -184,7 +191,7 @@ class ZenohTransport:
             self.envelopes_sent += 1
             self.bytes_sent += len(data)
 
-    # ------------------------------------------------------------------ receiving (callback thread)
+    # ------------------------------------------------------------------ receiving (loop thread, pump.Source)
     def _first_due(self, step: int) -> int:
         """The first step >= ``step`` at which some worker sends here (past the end: last step + 1)."""
         while step <= self.last_step and not self._senders.at(step):
@@ -192,18 +199,37 @@ class ZenohTransport:
             step = self.last_step + 1 if nxt is None else nxt
         return min(step, self.last_step + 1)
 
+    def drain(self) -> int:
+        n = 0
+        while (sample := self._sub.try_recv()) is not None:
+            self._on_sample(sample)
+            n += 1
+        return n
+
+    def wait(self) -> None:
+        self._on_sample(self._sub.recv())
+        self.drain()
+
+    def wake(self) -> None:
+        if not self._closed:
+            try:
+                self._wake.put(b"")
+            except zenoh.ZError:  # the session is closing: nothing is waiting any more
+                pass
+
     def _on_sample(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
-        data = sample.payload.to_bytes()
-        with self._lock:
-            if self._closed:
-                return
-            try:
-                self._accept(key, data)
-            except EnvelopeError as e:
-                self._reject(keys.last_chunk(key), e)
-            except MeshAbort as e:
-                self._abort(e)
+        if self._closed or key == self._wake_key:
+            return
+        try:
+            self._accept(key, sample.payload.to_bytes())
+        except EnvelopeError as e:
+            self._reject(keys.last_chunk(key), e)
+        except MeshAbort as e:
+            self._abort(e)
+        except Exception as e:  # a bug: stop the run cleanly rather than take the event loop down with it
+            log.exception("worker %d: failed to handle an envelope on %s", self.me, key)
+            self._abort(MeshAbort(f"worker {self.me}: failed to handle an envelope on {key}: {e!r}"))
 
     def _accept(self, key: str, data: bytes) -> None:
         x = self._src_of_key.get(key)
@@ -290,9 +316,7 @@ class ZenohTransport:
             old, order = self._next - HISTORY, self._seen_order
             while order and order[0][1] < old:
                 del self._seen[order.popleft()]
-            if not self._scheduled:
-                self._scheduled = True
-                self._call(self._drain)
+            self._file()
 
     def _reject(self, sender: str, e: EnvelopeError) -> None:
         self.rejected[e.reason] += 1
@@ -307,17 +331,10 @@ class ZenohTransport:
     def _abort(self, e: MeshAbort) -> None:
         if not self._aborted:
             self._aborted = True
-            self._call(self.on_abort, e)
+            self.on_abort(e)
 
-    def _call(self, fn, *args) -> None:
-        try:
-            self.loop.call_soon_threadsafe(fn, *args)
-        except RuntimeError:  # the loop is closing: the run is over anyway
-            pass
-
-    # ------------------------------------------------------------------ loop side
-    def _drain(self) -> None:
-        self._scheduled = False
+    def _file(self) -> None:
+        """Completed steps into the inboxes (whose waiting actors the loop then runs)."""
         inboxes = self.inboxes
         try:
             while self._ready:
@@ -328,10 +345,8 @@ class ZenohTransport:
 
     def waiting_for(self) -> tuple[int, list[int]]:
         """(the next step to complete, the workers whose envelope for it is still missing)."""
-        with self._lock:
-            s = self._next
-            got = self._pending.get(s, {})
-            return s, sorted(self._senders.at(s) - set(got))
+        got = self._pending.get(self._next, {})
+        return self._next, sorted(self._senders.at(self._next) - set(got))
 
     def last_from(self, w: int) -> int | None:
         """The last step for which an envelope of worker ``w`` was accepted."""
@@ -349,8 +364,9 @@ class ZenohTransport:
 
     def close(self) -> None:
         """Stop receiving (before the session closes and before the loop goes away)."""
-        with self._lock:
-            self._closed = True
+        self._closed = True
+        self._pump.detach()
         self._sub.undeclare()
+        self._wake.undeclare()
         for p in self._pubs.values():
             p.undeclare()
