@@ -113,7 +113,8 @@ def from_wire(obj) -> Packet:
     cores, counts, axons = _u32(cores, "cores"), _u32(counts, "counts"), _u32(axons, "axons")
     if len(cores) != len(counts):
         raise PacketError(f"packet has {len(cores)} cores but {len(counts)} counts")
-    total = int(counts.sum(dtype=np.int64))
+    # a handful of counts is the rule: summing a list costs 0.6 us, numpy's reduction 3.5 us
+    total = sum(counts.tolist()) if len(counts) <= 256 else int(counts.sum(dtype=np.int64))
     if total != len(axons):
         raise PacketError(f"packet counts add up to {total} axon ids, but it carries {len(axons)}")
     return Packet(step, src, cores, counts, axons)
