@@ -8,9 +8,9 @@ from neuromesh.core.outbox import Outbox
 def test_slots_are_regrouped_by_actor_and_packets_are_their_runs():
     box = Outbox([9, 2, 7, 5])  # slot order before grouping: 2, 5, 7, 9
     assert box.cores.tolist() == [2, 5, 7, 9]
-    slot = box.slot_of()
     routes = [9, 2, 2, 7, 5, 9]  # one route per entry, plus one that stays in the unit
-    out_slot = np.array([slot[c] for c in routes] + [-1], np.int64)
+    assert box.slots(routes).tolist() == [3, 0, 0, 2, 1, 3]
+    out_slot = np.append(box.slots(routes), -1)
     actor_of_core = np.zeros(10, np.int64)
     actor_of_core[[2, 7]] = 4  # actor 4 holds cores 2 and 7, actor 1 cores 5 and 9: not contiguous
     actor_of_core[[5, 9]] = 1

@@ -171,9 +171,7 @@ class CoreBatch:
         # routes to other actors' cores: destination slot and the axon id there
         self.out_ptr = np.zeros(n + 1, np.int64)
         np.cumsum(np.bincount(owner[~internal], minlength=n), out=self.out_ptr[1:])
-        slot_lut = np.full(mapping.n_total, -1, np.int64)
-        slot_lut[self.outbox.cores] = np.arange(len(self.outbox.cores))
-        self.out_slot = slot_lut[dst[~internal]].astype(np.int32)
+        self.out_slot = self.outbox.slots(dst[~internal])
         self.out_axon = axn[~internal].astype(np.uint32)
         self.out_buf = np.zeros(len(self.out_axon), np.uint32)
         self.loop_buf = np.zeros(n + 1, np.int64)  # the batch sources of the somas fired last step

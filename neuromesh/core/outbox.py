@@ -21,8 +21,9 @@ class Outbox:
         self.src = -1
         self.runs = [(int(c), k, k + 1) for k, c in enumerate(self.cores.tolist())]  # ungrouped: per core
 
-    def slot_of(self) -> dict[int, int]:
-        return {c: k for k, c in enumerate(self.cores.tolist())}
+    def slots(self, dst: np.ndarray) -> np.ndarray:
+        """The slot of each destination core in ``dst`` (all among ``cores``), before ``group``."""
+        return np.searchsorted(self.cores, np.asarray(dst, np.int64)).astype(np.int32)
 
     def group(self, src: int, actor_of_core: np.ndarray, out_slot: np.ndarray) -> None:
         """Packets come from actor ``src``; slots are reordered by ``actor_of_core`` and ``out_slot``

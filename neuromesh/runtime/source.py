@@ -22,8 +22,7 @@ class PortRouter:
         idx = idx.astype(np.int64)
         dst = mapping.out_core[idx]
         self.outbox = Outbox(dst.tolist())
-        slot = self.outbox.slot_of()
-        self.out_slot = np.array([slot[c] for c in dst.tolist()], np.int32)
+        self.out_slot = self.outbox.slots(dst)
         self.out_axon = mapping.out_axon[idx].astype(np.uint32)
         self.slot_ptr = np.zeros(len(self.outbox.cores) + 1, np.int64)
         self.out_buf = np.zeros(len(idx), np.uint32)

@@ -54,7 +54,7 @@ def _bad_int(x, what: str) -> EnvelopeError:
 
 def decode(data: bytes) -> Envelope:
     """Structure only (the receiver checks the rest against the plan). Every envelope of a run passes
-    here on zenoh's callback thread, so the checks are written out rather than factored into calls."""
+    here on the worker's event-loop thread, so the checks are written out rather than factored into calls."""
     try:
         obj = msgpack.unpackb(data, raw=False, use_list=True, strict_map_key=True)
     except Exception as e:  # msgpack raises several unrelated types for garbage

@@ -1,6 +1,7 @@
 """The key-expression layout of a run (docs/wire.md): everything lives under ``neuromesh/<run>/``.
 
     neuromesh/<run>/spikes/<dst>/<src>   spike envelope from worker <src> to worker <dst>, one per step
+    neuromesh/<run>/spikes/<dst>/wake    session-local only: interrupts worker <dst>'s blocked wait
     neuromesh/<run>/alive/<who>          liveliness token of worker <who> (an integer) or of the launcher
     neuromesh/<run>/job                  queryable (launcher): the network file and the run's settings
     neuromesh/<run>/result/<k>           worker k's result (probes, counters, statistics), put once
