@@ -20,14 +20,15 @@ from neuromesh.transport.zenoh_config import free_ports, mesh_config
 
 LIMIT_S = 5.0  # generous: what is checked is that it happens at all, not how fast
 ENDPOINT = ""  # where the session of the running test listens
+CAPACITY = 64  # samples the test channel holds; a put into a full channel waits for room
 
 
 class ChannelSource:
     """The smallest pump source: a FIFO subscriber whose samples are appended to ``got``."""
 
-    def __init__(self, session: zenoh.Session, prefix: str):
+    def __init__(self, session: zenoh.Session, prefix: str, capacity: int = CAPACITY):
         self.key_wake = f"{prefix}/wake"
-        self.sub = session.declare_subscriber(f"{prefix}/*", zenoh.handlers.FifoChannel(64))
+        self.sub = session.declare_subscriber(f"{prefix}/*", zenoh.handlers.FifoChannel(capacity))
         self.pub = session.declare_publisher(self.key_wake, allowed_destination=zenoh.Locality.SESSION_LOCAL)
         self.got: list[bytes] = []
         self.wakes = 0
@@ -73,6 +74,8 @@ def _run(coro_fn):
 
             def rescue() -> None:
                 fired.set()
+                while src.sub.try_recv() is not None:  # room, in case a put waits on a full channel
+                    pass
                 s.put(f"{prefix}/guard", b"guard")
 
             guard = threading.Timer(LIMIT_S, rescue)
@@ -120,6 +123,20 @@ def test_work_made_by_queued_samples_runs_without_waiting_for_more(monkeypatch):
         return await done
 
     assert _run(main) == [b"local"]
+
+
+def test_a_post_from_the_loop_thread_does_not_put_into_its_own_full_channel():
+    """The loop thread is not blocked while it posts, so it must not wake itself: with its channel full
+    that put would wait for room only the loop thread itself can make."""
+
+    async def main(s, src, prefix, loop):
+        for _ in range(CAPACITY):  # fill the channel (session-local delivery is immediate)
+            s.put(f"{prefix}/1", b"x")
+        fut = loop.create_future()
+        loop.call_soon_threadsafe(fut.set_result, "ran")
+        return await fut, len(src.got)
+
+    assert _run(main) == ("ran", CAPACITY)
 
 
 def test_a_timer_fires_while_the_loop_is_blocked_on_the_channel():

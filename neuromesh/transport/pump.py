@@ -50,6 +50,7 @@ class PumpSelector(selectors.BaseSelector):
         self._cond = threading.Condition()
         self._deadline = math.inf  # when the timer thread must wake a blocked loop
         self._ticker: threading.Thread | None = None
+        self._loop_thread: int | None = None  # the thread that calls select()
 
     # ------------------------------------------------------------------ the source
     def attach(self, source: Source) -> None:
@@ -69,24 +70,29 @@ class PumpSelector(selectors.BaseSelector):
         self._ticker = None
 
     def wake(self) -> None:
+        """Interrupt a blocked wait. Not from the loop's own thread: it is not blocked then, and a put
+        into its own full channel would wait for the very thread that drains it."""
         src = self._source
-        if src is not None:
+        if src is not None and threading.get_ident() != self._loop_thread:
             src.wake()
 
     def _tick(self) -> None:
-        with self._cond:
-            last = time.monotonic()
-            while self._source is not None:
+        last = time.monotonic()
+        while True:
+            with self._cond:
+                if self._source is None:
+                    return
                 now = time.monotonic()
                 due = min(self._deadline, last + TICK_S)
                 if now < due:
                     self._cond.wait(due - now)
                     continue
-                self._deadline, last = math.inf, now
-                self._source.wake()
+                self._deadline, last, src = math.inf, now, self._source
+            src.wake()  # outside the lock: select() may need it while this put waits for room
 
     # ------------------------------------------------------------------ the selector
     def select(self, timeout: float | None = None) -> list:
+        self._loop_thread = threading.get_ident()
         src = self._source
         if src is None:
             return self._inner.select(timeout)
