@@ -155,6 +155,50 @@ def test_malformed_envelopes_are_rejected_and_change_nothing(tmp_path):
     assert processes_of(r.run_id) == []
 
 
+FLOOD_S = 2.0
+
+
+def flood(intr: Intruder, s: zenoh.Session) -> None:
+    """Garbage as fast as this session can put it, for FLOOD_S, at one worker's key; the real envelopes
+    heard meanwhile show whether the mesh went on stepping."""
+    key = keys.spikes(intr.info.run_id, 0, 1)
+    pub = s.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
+    before = _last_step(intr.captured)
+    n, t_end = 0, time.monotonic() + FLOOD_S
+    while time.monotonic() < t_end:
+        for _ in range(100):
+            pub.put(b"\xc1 flood")
+        n += 100
+    intr.sent["garbage"] = n
+    intr.progress = _last_step(intr.captured) - before
+    pub.undeclare()
+
+
+def test_a_flood_of_garbage_does_not_stall_the_mesh():
+    """Garbage at the rate one peer can put it: the mesh keeps stepping through the flood, counts what
+    it rejects, and its results are those of the undisturbed run (no genuine envelope lost). On this
+    machine one Python peer floods slower than a worker rejects, so this does not exercise the bound on
+    a drain (ZenohTransport.drain), only that a flood costs time and nothing else."""
+    net, sched, limits = _setup()
+    box = {}
+
+    def start(info):
+        box["intr"] = Intruder(info, flood)
+        box["intr"].start()
+
+    r = run_processes(net, 30000, workers=WORKERS, schedule=sched, limits=limits, on_ready=start)
+    intr = box["intr"]
+    assert intr.done.wait(30) and intr.error is None, intr.error
+    assert intr.step_after < 30000 - 200, "the run ended before the flood did: nothing was shown"
+    assert intr.progress > 20, f"the mesh advanced {intr.progress} steps during a {FLOOD_S} s flood"
+    garbage = sum(w["rejected"].get("garbage", 0) for w in r.workers)
+    assert 1000 < garbage <= intr.sent["garbage"]  # zenoh may drop what waited past wait_before_close
+    ref = run_local(net, 30000, schedule=sched, limits=limits)
+    for name, d in ref.probes.items():
+        np.testing.assert_array_equal(r[name].spike_steps, d.spike_steps, err_msg=name)
+        np.testing.assert_array_equal(r[name].spike_ids, d.spike_ids, err_msg=name)
+
+
 def conflict(intr: Intruder, s: zenoh.Session) -> None:
     """A well-formed forgery: a real envelope with the spikes taken out (so the bytes differ)."""
     for _ in range(200):

@@ -55,6 +55,7 @@ log = logging.getLogger(__name__)
 
 HISTORY = 256  # steps for which accepted envelopes are remembered, to tell replays from forgeries
 FIFO = 4096  # envelopes the channel holds before zenoh's rx thread waits (no peer is > WINDOW steps ahead)
+DRAIN = 256  # samples handled before the loop gets to run its actors again
 WAKE = "wake"  # the key chunk of the session-local samples that interrupt a blocked wait (pump.py)
 
 
@@ -200,8 +201,9 @@ class ZenohTransport:
         return min(step, self.last_step + 1)
 
     def drain(self) -> int:
+        """At most DRAIN samples, so that a flood (a fuzzer, a rogue peer) cannot starve the actors."""
         n = 0
-        while (sample := self._sub.try_recv()) is not None:
+        while n < DRAIN and (sample := self._sub.try_recv()) is not None:
             self._on_sample(sample)
             n += 1
         return n
