@@ -34,7 +34,7 @@ TICK_S = 0.2  # longest a blocked loop stays blocked without a wake (signals are
 
 class Source(Protocol):
     def drain(self) -> int:
-        """Handle every sample already received, without blocking; how many there were."""
+        """Handle samples already received (a bounded batch of them), without blocking; how many."""
 
     def wait(self) -> None:
         """Block until one sample arrives (possibly a wake), then handle it and everything behind it."""

@@ -116,7 +116,7 @@ class ZenohTransport:
         on_abort: Callable[[BaseException], None],
     ):
         self.session, self.run, self.me, self.plan = session, run, me, plan
-        self.loop, self.on_abort = loop, on_abort
+        self.on_abort = on_abort
         self.inboxes: dict[int, Inbox] = {}
         self._luts = {a: _axon_luts(n) for a, n in axons_of.items()}  # local actor -> its cores' axon tables
         self.worker_of = list(plan.actor_worker)
@@ -158,7 +158,6 @@ class ZenohTransport:
         self._seen: dict[tuple[int, int], bytes] = {}  # accepted envelopes of the last HISTORY steps
         self._seen_order: deque = deque()
         self._last_from: dict[int, int] = {}
-        self._ready: deque = deque()
         self._closed = False
         self._aborted = False
         self._logged: set[str] = set()
@@ -305,20 +304,25 @@ class ZenohTransport:
         return list(items)
 
     def _advance(self) -> None:
-        delivered = False
+        """File every step that is now complete into the inboxes (whose waiting actors the loop then runs)."""
+        done = []
         while self._next <= self.last_step:
             got = self._pending.get(self._next)
             if got is None or len(got) < len(self._senders.at(self._next)):
                 break
             self._pending.pop(self._next, None)
-            self._ready.append([it for w in sorted(got) for it in got[w]])
-            delivered = True
+            done.extend(it for w in sorted(got) for it in got[w])
             self._next = self._first_due(self._next + 1)
-        if delivered:
-            old, order = self._next - HISTORY, self._seen_order
-            while order and order[0][1] < old:
-                del self._seen[order.popleft()]
-            self._file()
+        if not done:
+            return
+        old, order = self._next - HISTORY, self._seen_order
+        while order and order[0][1] < old:
+            del self._seen[order.popleft()]
+        try:
+            for dst, p in done:
+                self.inboxes[dst].put(p)
+        except PacketError as e:  # the envelope checks let through what an inbox refuses: a bug, stop
+            self.on_abort(MeshAbort(f"worker {self.me}: an accepted envelope was refused by an inbox: {e}"))
 
     def _reject(self, sender: str, e: EnvelopeError) -> None:
         self.rejected[e.reason] += 1
@@ -334,16 +338,6 @@ class ZenohTransport:
         if not self._aborted:
             self._aborted = True
             self.on_abort(e)
-
-    def _file(self) -> None:
-        """Completed steps into the inboxes (whose waiting actors the loop then runs)."""
-        inboxes = self.inboxes
-        try:
-            while self._ready:
-                for dst, p in self._ready.popleft():
-                    inboxes[dst].put(p)
-        except PacketError as e:  # the envelope checks let through what an inbox refuses: a bug, stop
-            self.on_abort(MeshAbort(f"worker {self.me}: an accepted envelope was refused by an inbox: {e}"))
 
     def waiting_for(self) -> tuple[int, list[int]]:
         """(the next step to complete, the workers whose envelope for it is still missing)."""
