@@ -21,7 +21,7 @@ Spike ids travel as raw bytes because msgpack lists of ints are ~100x slower (ze
 from __future__ import annotations
 
 from collections.abc import Iterable
-from typing import NamedTuple
+from typing import NamedTuple, NoReturn
 
 import msgpack
 import numpy as np
@@ -98,6 +98,30 @@ def _u32(b, what: str) -> np.ndarray:
 
 
 def from_wire(obj) -> Packet:
+    """Every packet of a mesh run passes here on a worker's event-loop thread, so a well-formed packet
+    is accepted by one expression of type and size tests; anything else goes to ``_reject``, which
+    applies the same rules one by one to say which failed."""
+    try:
+        v, step, src, cores, counts, axons = obj
+    except (TypeError, ValueError):
+        _reject(obj)
+    if not (v == SCHEMA_VERSION and type(step) is int and type(src) is int and step >= 0 and src >= 0
+            and type(cores) is bytes and type(counts) is bytes and type(axons) is bytes):  # fmt: skip
+        _reject(obj)
+    if not cores and not counts and not axons:
+        return Packet(step, src)
+    if len(cores) != len(counts) or (len(cores) | len(axons)) & 3:
+        _reject(obj)
+    counts = np.frombuffer(counts, _U32)
+    # a handful of counts is the rule: summing a list costs 0.6 us, numpy's reduction 3.5 us
+    total = sum(counts.tolist()) if len(counts) <= 256 else int(counts.sum(dtype=np.int64))
+    if total != len(axons) >> 2:
+        raise PacketError(f"packet counts add up to {total} axon ids, but it carries {len(axons) >> 2}")
+    return Packet(step, src, np.frombuffer(cores, _U32), counts, np.frombuffer(axons, _U32))
+
+
+def _reject(obj) -> NoReturn:
+    """Raise the PacketError that says why ``obj`` is not a packet (``from_wire`` found that it is not)."""
     if not isinstance(obj, list | tuple) or not obj:
         raise PacketError(f"packet must be an array [version, step, src, cores, counts, axons], got {obj!r:.60}")
     if obj[0] != SCHEMA_VERSION:
@@ -108,16 +132,11 @@ def from_wire(obj) -> Packet:
     step, src = _int(step, "step"), _int(src, "src")
     if step < 0 or src < 0:
         raise PacketError(f"packet step and src must be >= 0, got step={step} src={src}")
-    if cores == counts == axons == b"":
-        return Packet(step, src)
-    cores, counts, axons = _u32(cores, "cores"), _u32(counts, "counts"), _u32(axons, "axons")
+    cores, counts = _u32(cores, "cores"), _u32(counts, "counts")
+    _u32(axons, "axons")
     if len(cores) != len(counts):
         raise PacketError(f"packet has {len(cores)} cores but {len(counts)} counts")
-    # a handful of counts is the rule: summing a list costs 0.6 us, numpy's reduction 3.5 us
-    total = sum(counts.tolist()) if len(counts) <= 256 else int(counts.sum(dtype=np.int64))
-    if total != len(axons):
-        raise PacketError(f"packet counts add up to {total} axon ids, but it carries {len(axons)}")
-    return Packet(step, src, cores, counts, axons)
+    raise AssertionError(f"from_wire refused a packet that _reject finds well-formed: {obj!r:.200}")
 
 
 def decode(data: bytes) -> Packet:

@@ -12,6 +12,7 @@ step outside the window the barrier allows, or a duplicate raises ``PacketError`
 from __future__ import annotations
 
 import asyncio
+from typing import NoReturn
 
 from ..packet import Packet, PacketError
 
@@ -23,6 +24,7 @@ class Inbox:
         self.owner = owner
         self.first_step_of = dict(first_step_of)
         self._late = max(self.first_step_of.values(), default=0)  # from this step on, every neighbour sends
+        self._all = len(self.first_step_of)
         self._pending: dict[int, dict[int, Packet]] = {}
         self._want = -1  # the step being waited for
         self._waiter: asyncio.Future | None = None
@@ -30,10 +32,11 @@ class Inbox:
 
     def _needed(self, step: int) -> int:
         if step >= self._late:
-            return len(self.first_step_of)
+            return self._all
         return sum(1 for s0 in self.first_step_of.values() if s0 <= step)
 
-    def check(self, p: Packet) -> None:
+    def _refuse(self, p: Packet) -> NoReturn:
+        """Raise the PacketError that says why ``put`` refused ``p``."""
         if p.src not in self.first_step_of:
             raise PacketError(f"actor {self.owner}: packet from actor {p.src}, which is not a neighbour")
         if p.step < self.first_step_of[p.src]:
@@ -46,15 +49,20 @@ class Inbox:
                 f"actor {self.owner}: packet from actor {p.src} for step {p.step} is outside the barrier window "
                 f"({self.done + 1}..{self.done + 1 + WINDOW})"
             )
-        if p.src in self._pending.get(p.step, ()):
-            raise PacketError(f"actor {self.owner}: duplicate packet from actor {p.src} for step {p.step}")
+        raise PacketError(f"actor {self.owner}: duplicate packet from actor {p.src} for step {p.step}")
 
     def put(self, p: Packet) -> None:
-        self.check(p)
-        got = self._pending.setdefault(p.step, {})
-        got[p.src] = p
+        """Every packet of a run passes here, so the checks are one expression (``_refuse`` words them)."""
+        step, src = p.step, p.src
+        s0 = self.first_step_of.get(src)
+        got = self._pending.get(step)
+        if s0 is None or step < s0 or not self.done < step <= self.done + 1 + WINDOW or (got and src in got):
+            self._refuse(p)
+        if got is None:
+            got = self._pending[step] = {}
+        got[src] = p
         w = self._waiter
-        if w is not None and p.step == self._want and len(got) == self._needed(p.step):
+        if w is not None and step == self._want and len(got) == self._needed(step):
             if not w.done():  # a waiter cancelled by a stopping run is simply dropped
                 w.set_result(None)
             self._waiter = None

@@ -18,7 +18,7 @@ axons) is checked by the receiver, which knows the plan.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple, NoReturn
 
 import msgpack
 
@@ -35,17 +35,19 @@ class EnvelopeError(PacketError):
         self.reason = reason
 
 
-@dataclass(frozen=True)
-class Envelope:
+class Envelope(NamedTuple):
     run: str
     src: int
     step: int
     items: tuple[tuple[int, Packet], ...]
 
 
-def encode(run: str, src: int, step: int, items: list[tuple[int, Packet]]) -> bytes:
-    return msgpack.packb([ENVELOPE_VERSION, run, src, step, [[dst, to_wire(p)] for dst, p in items]],
-                         use_bin_type=True)  # fmt: skip
+def encode(run: str, src: int, step: int, items: list[tuple[int, Packet]],
+           packer: msgpack.Packer | None = None) -> bytes:  # fmt: skip
+    """``packer``: a ``msgpack.Packer(use_bin_type=True)`` that the caller keeps (a packer is not
+    thread-safe, and making one per envelope costs as much as the packing)."""
+    obj = [ENVELOPE_VERSION, run, src, step, [[dst, to_wire(p)] for dst, p in items]]
+    return msgpack.packb(obj, use_bin_type=True) if packer is None else packer.pack(obj)
 
 
 def _bad_int(x, what: str) -> EnvelopeError:
@@ -54,12 +56,39 @@ def _bad_int(x, what: str) -> EnvelopeError:
 
 def decode(data: bytes) -> Envelope:
     """Structure only (the receiver checks the rest against the plan). Every envelope of a run passes
-    here on the worker's event-loop thread, so the checks are written out rather than factored into calls."""
+    here on the worker's event-loop thread, so a well-formed one is accepted by a few type tests and
+    anything else goes to ``_reject``, which says which rule it breaks."""
     try:
-        obj = msgpack.unpackb(data, raw=False, use_list=True, strict_map_key=True)
+        obj = msgpack.unpackb(data, raw=False, use_list=False, strict_map_key=True)  # arrays as tuples: faster
     except Exception as e:  # msgpack raises several unrelated types for garbage
         raise EnvelopeError("garbage", f"envelope is not valid msgpack ({type(e).__name__}: {e})") from None
-    if type(obj) is not list or not obj:
+    try:
+        version, run, src, step, items = obj
+    except (TypeError, ValueError):
+        _reject(obj)
+    if not (version == ENVELOPE_VERSION and type(run) is str and type(src) is int and type(step) is int
+            and src >= 0 and step >= 0 and type(items) is tuple):  # fmt: skip
+        _reject(obj)
+    out = []
+    for i, it in enumerate(items):
+        try:
+            dst, pw = it
+            if type(dst) is not int or dst < 0 or type(it) is not tuple:
+                raise TypeError
+        except (TypeError, ValueError):
+            _reject_item(i, it)
+        if type(pw) is tuple and pw and pw[0] != SCHEMA_VERSION:
+            raise EnvelopeError("version", f"envelope item {i}: packet schema version {pw[0]!r:.20} is not supported")
+        try:
+            out.append((dst, from_wire(pw)))
+        except PacketError as e:
+            raise EnvelopeError("packet", f"envelope item {i}: {e}") from None
+    return Envelope(run, src, step, tuple(out))
+
+
+def _reject(obj) -> NoReturn:
+    """Raise the EnvelopeError that says why ``obj`` (decoded msgpack) is not an envelope."""
+    if type(obj) is not tuple or not obj:
         raise EnvelopeError("format", f"envelope must be an array [version, run, src, step, items], got {obj!r:.60}")
     if obj[0] != ENVELOPE_VERSION:
         raise EnvelopeError(
@@ -74,19 +103,12 @@ def decode(data: bytes) -> Envelope:
         raise _bad_int(src, "src")
     if type(step) is not int or step < 0:
         raise _bad_int(step, "step")
-    if type(items) is not list:
+    if type(items) is not tuple:
         raise EnvelopeError("format", f"envelope items must be an array, got {type(items).__name__}")
-    out = []
-    for i, it in enumerate(items):
-        if type(it) is not list or len(it) != 2:
-            raise EnvelopeError("format", f"envelope item {i} must be [dst_actor, packet], got {it!r:.60}")
-        dst, pw = it
-        if type(dst) is not int or dst < 0:
-            raise _bad_int(dst, f"item {i} dst_actor")
-        if type(pw) is list and pw and pw[0] != SCHEMA_VERSION:
-            raise EnvelopeError("version", f"envelope item {i}: packet schema version {pw[0]!r:.20} is not supported")
-        try:
-            out.append((dst, from_wire(pw)))
-        except PacketError as e:
-            raise EnvelopeError("packet", f"envelope item {i}: {e}") from None
-    return Envelope(run, src, step, tuple(out))
+    raise AssertionError(f"decode refused an envelope that _reject finds well-formed: {obj!r:.200}")
+
+
+def _reject_item(i: int, it) -> NoReturn:
+    if type(it) is not tuple or len(it) != 2:
+        raise EnvelopeError("format", f"envelope item {i} must be [dst_actor, packet], got {it!r:.60}")
+    raise _bad_int(it[0], f"item {i} dst_actor")

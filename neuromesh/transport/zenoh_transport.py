@@ -41,6 +41,7 @@ import logging
 from collections import Counter, deque
 from collections.abc import Callable
 
+import msgpack
 import numpy as np
 import zenoh
 
@@ -69,10 +70,16 @@ class _Piecewise:
 
     def __init__(self, cuts: list[int], values: list, before):
         self.cuts, self.values, self.before = cuts, values, before
+        self._lo, self._hi, self._v = 0, -1, before  # the piece of the last lookup (none yet)
 
     def at(self, step: int):
+        if self._lo <= step < self._hi:  # the piece of the last lookup: all but a few times per run
+            return self._v
         i = bisect.bisect_right(self.cuts, step) - 1
-        return self.values[i] if i >= 0 else self.before
+        self._lo = self.cuts[i] if i >= 0 else -1
+        self._hi = self.cuts[i + 1] if i + 1 < len(self.cuts) else 1 << 62
+        self._v = self.values[i] if i >= 0 else self.before
+        return self._v
 
     def next_cut(self, step: int) -> int | None:
         i = bisect.bisect_right(self.cuts, step)
@@ -143,6 +150,7 @@ class ZenohTransport:
         self.last_step = steps  # cores' last step
         # send side (loop thread)
         self._out: dict[tuple[int, int], list] = {}
+        self._packer = msgpack.Packer(use_bin_type=True)
         self._pubs = {
             w: session.declare_publisher(
                 keys.spikes(run, w, me),
@@ -186,7 +194,7 @@ class ZenohTransport:
         buf.append((dst, packet))
         if len(buf) == self._out_count[w].at(packet.step):
             del self._out[k]
-            data = encode(self.run, self.me, packet.step, buf)
+            data = encode(self.run, self.me, packet.step, buf, self._packer)
             self._pubs[w].put(data)
             self.envelopes_sent += 1
             self.bytes_sent += len(data)
@@ -240,12 +248,11 @@ class ZenohTransport:
             if x not in self._in_sched:
                 raise EnvelopeError("sender", f"key {key!r:.120}: no worker {chunk!r:.20} sends to worker {self.me}")
             self._src_of_key[key] = x  # only keys of real senders: a fuzzer cannot grow this
-        env = decode(data)
-        if env.run != self.run:
-            raise EnvelopeError("run", f"envelope for run {env.run!r:.70} arrived in run {self.run!r}")
-        if env.src != x:
-            raise EnvelopeError("sender", f"envelope says it is from worker {env.src} but came on {key!r:.120}")
-        s = env.step
+        run, src, s, items = decode(data)
+        if run != self.run:
+            raise EnvelopeError("run", f"envelope for run {run!r:.70} arrived in run {self.run!r}")
+        if src != x:
+            raise EnvelopeError("sender", f"envelope says it is from worker {src} but came on {key!r:.120}")
         prev = self._seen.get((x, s))
         if prev is not None and prev == data:
             raise EnvelopeError("duplicate", f"a copy of worker {x}'s envelope for step {s}")
@@ -255,7 +262,7 @@ class ZenohTransport:
         due = self._in_sched[x].at(s)
         if not due:
             raise EnvelopeError("step", f"worker {x} sends nothing to worker {self.me} at step {s}")
-        items = self._check_items(x, s, env.items, due)
+        self._check_items(x, s, items, due)
         if prev is not None:
             raise MeshAbort(
                 f"two different envelopes for worker {x}, step {s} on {key}: someone else publishes under the "
@@ -269,7 +276,7 @@ class ZenohTransport:
         self.bytes_received += len(data)
         self._advance()
 
-    def _check_items(self, x: int, s: int, items, due: frozenset) -> list:
+    def _check_items(self, x: int, s: int, items, due: frozenset) -> None:
         got = set()
         for dst, p in items:
             pair = (p.src, dst)
@@ -301,7 +308,6 @@ class ZenohTransport:
             raise EnvelopeError(
                 "content", f"envelope from worker {x}, step {s} lacks packets for {sorted(due - got)[:4]}"
             )
-        return list(items)
 
     def _advance(self) -> None:
         """File every step that is now complete into the inboxes (whose waiting actors the loop then runs)."""
