@@ -11,6 +11,7 @@ helper thread and is waited for at most ``close_timeout_s``; a worker process th
 from __future__ import annotations
 
 import logging
+import os
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -20,6 +21,14 @@ import zenoh
 log = logging.getLogger(__name__)
 
 CLOSE_TIMEOUT_S = 2.0
+
+# zenoh runs its work on five runtimes (rx, tx, net, acc, app), each a pool of its own threads. A worker
+# with 2 rx threads, a tx thread and the rest makes several thread hand-overs per envelope, and with
+# four workers on two vCPUs every hand-over is a context switch that also cools the caches of the event
+# loop's thread. Handing every runtime over to the app pool (one thread here) cut B1's CPU per step on
+# 4 workers by ~12 % and raised its steps/s by ~15 % (docs/deploy.md). A ZENOH_RUNTIME set by the user
+# is left alone; the setting takes effect only where zenoh has not started its runtimes yet.
+RUNTIME = "(rx: (handover: app), tx: (handover: app), net: (handover: app), acc: (handover: app))"
 
 
 def close(session: zenoh.Session, timeout_s: float = CLOSE_TIMEOUT_S) -> bool:
@@ -42,7 +51,9 @@ def close(session: zenoh.Session, timeout_s: float = CLOSE_TIMEOUT_S) -> bool:
 
 @contextmanager
 def session(cfg: zenoh.Config, close_timeout_s: float = CLOSE_TIMEOUT_S) -> Iterator[zenoh.Session]:
-    """``with session(cfg) as s:`` like ``with zenoh.open(cfg)``, with the bounded close above."""
+    """``with session(cfg) as s:`` like ``with zenoh.open(cfg)``, with the bounded close above, and zenoh's
+    runtimes on one thread pool (RUNTIME) unless ZENOH_RUNTIME says otherwise."""
+    os.environ.setdefault("ZENOH_RUNTIME", RUNTIME)
     s = zenoh.open(cfg)
     try:
         yield s
