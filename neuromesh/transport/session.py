@@ -25,10 +25,12 @@ CLOSE_TIMEOUT_S = 2.0
 # zenoh runs its work on five runtimes (rx, tx, net, acc, app), each a pool of its own threads. A worker
 # with 2 rx threads, a tx thread and the rest makes several thread hand-overs per envelope, and with
 # four workers on two vCPUs every hand-over is a context switch that also cools the caches of the event
-# loop's thread. Handing every runtime over to the app pool (one thread here) cut B1's CPU per step on
-# 4 workers by ~12 % and raised its steps/s by ~15 % (docs/deploy.md). A ZENOH_RUNTIME set by the user
-# is left alone; the setting takes effect only where zenoh has not started its runtimes yet.
-RUNTIME = "(rx: (handover: app), tx: (handover: app), net: (handover: app), acc: (handover: app))"
+# loop's thread. Handing every runtime over to the app pool cut B1's CPU per step on 4 workers by ~8 %
+# and raised its steps/s by ~10 % (docs/deploy.md). The pool has two threads, not one: with one, a link
+# cut (tests/test_mesh_netns.py) took 8-10 s from link down to both sides' exit instead of ~2 s (an
+# earlier session saw the one thread stall, keep-alives to the healthy peers included).
+# A ZENOH_RUNTIME set by the user is left alone; it takes effect only before a process's first session.
+RUNTIME = "(app: (worker_threads: 2), " + ", ".join(f"{r}: (handover: app)" for r in ("rx", "tx", "net", "acc")) + ")"
 
 
 def close(session: zenoh.Session, timeout_s: float = CLOSE_TIMEOUT_S) -> bool:

@@ -11,9 +11,8 @@ may turn gossip on so that workers joining through one rendezvous peer find each
 * BLOCK congestion control can freeze a ``put`` towards a stalled peer for ``wait_before_close``
   (5 s by default), so it is cut to half the lease: a hung peer cannot hold the event loop past the
   moment its liveliness token expires.
-* zenoh's threads stay as they are. Handing rx/tx over to zenoh's app pool (``ZENOH_RUNTIME``,
-  zenoh.md §4c) saved 5-15 % CPU per step on the 4-worker mesh, but with a link cut (netns test) it
-  stalled the worker's whole runtime: no keep-alives went out and its healthy peers declared *it* lost.
+* zenoh's threads are not set here but by ``session.session`` (ZENOH_RUNTIME, read when a process
+  opens its first session): every runtime handed over to an app pool of two threads.
 * connect retries every 50-200 ms (default 1-4 s) so that workers started in any order link up
   quickly, and ``open`` returns at once instead of waiting 0.5 s for peers not up yet (measured): the
   run's own start-up barrier (liveliness tokens) is what waits.
