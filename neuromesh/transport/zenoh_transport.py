@@ -55,7 +55,7 @@ from .envelope import EnvelopeError, decode, encode
 log = logging.getLogger(__name__)
 
 HISTORY = 256  # steps for which accepted envelopes are remembered, to tell replays from forgeries
-FIFO = 4096  # envelopes the channel holds before zenoh's rx thread waits (no peer is > WINDOW steps ahead)
+FIFO = 4096  # envelopes the channel holds before zenoh's receiving task waits (no peer is > WINDOW steps ahead)
 DRAIN = 256  # samples handled before the loop gets to run its actors again
 WAKE = "wake"  # the key chunk of the session-local samples that interrupt a blocked wait (pump.py)
 
