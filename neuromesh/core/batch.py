@@ -174,7 +174,7 @@ class CoreBatch:
         self.out_slot = self.outbox.slots(dst[~internal])
         self.out_axon = axn[~internal].astype(np.uint32)
         self.out_buf = np.zeros(len(self.out_axon), np.uint32)
-        self.loop_buf = np.zeros(n + 1, np.int64)  # the batch sources of the somas fired last step
+        self.loop_src = np.zeros(n + 1, np.int64)  # the batch sources of the somas fired last step
         self.loop_n = np.zeros(1, np.int64)
         self.slot_ptr = np.zeros(len(self.outbox.cores) + 1, np.int64)
         self._starts = np.zeros(0, np.int64)  # first synapses of the input axons of a step (grown on demand)
@@ -205,7 +205,7 @@ class CoreBatch:
         self._learning = _LearningState(flat, self, syn, src) if flat.learning and len(syn) else None
         # step()'s arguments after (t, seed, axons, n_axons), in kernel.step's order (run_block indexes it)
         self._step_args = (
-            self.loop_buf, self.loop_n, self._starts, self.ax_start, self.src_ptr, self.s_post, self.s_wact,
+            self.loop_src, self.loop_n, self._starts, self.ax_start, self.src_ptr, self.s_post, self.s_wact,
             self.s_delay, self.cfg, self.prm, self.gids, self.live, self.parent, self.core_ptr, self.u, self.v,
             self.ref, self.Q, self.val, self.spk, self.spk_buf, self.fired_t, self.counters, self.cx_core,
             self.soma_src, self.out_ptr, self.out_slot, self.out_axon, self.slot_ptr, self.out_buf, self.route_cost,
@@ -225,9 +225,9 @@ class CoreBatch:
             k = np.minimum(np.searchsorted(gids, source_gids), len(gids) - 1)
             found = gids[k] == source_gids
             self._port_src[found] = ids[k[found]]
-        self.loop_buf = np.zeros(len(self.loop_buf) + len(source_gids), np.int64)  # own somas + the ports
-        self._step_args = (self.loop_buf,) + self._step_args[1:]
-        self._ext = np.zeros(len(self.loop_buf), np.int64)
+        self.loop_src = np.zeros(len(self.loop_src) + len(source_gids), np.int64)  # own somas + the ports
+        self._step_args = (self.loop_src,) + self._step_args[1:]
+        self._ext = np.zeros(len(self.loop_src), np.int64)
         L = self._learning
         self._block_learning = (L.lt_args, L.le_args, L.epoch, np.zeros(len(L.epoch), np.bool_)) if L else _NO_LEARNING
         return True
@@ -292,7 +292,7 @@ class CoreBatch:
         those that receive spikes)."""
         axons = self.check(t, packets) if packets else _EMPTY
         if self._learning is not None:  # the pre traces see every delivered source, the batch's own included
-            delivered = np.concatenate([self._ax_src[axons], self.loop_buf[: self.loop_n[0]]])
+            delivered = np.concatenate([self._ax_src[axons], self.loop_src[: self.loop_n[0]]])
         if len(axons) > len(self._starts):
             self._starts = np.zeros(2 * len(axons), np.int64)
             self._step_args = self._step_args[:2] + (self._starts,) + self._step_args[3:]

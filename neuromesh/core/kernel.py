@@ -226,13 +226,13 @@ LIVE_NO, LIVE_YES, LIVE_ALWAYS = 0, 1, 2
 
 @njit(cache=True)
 def step(
-    t, seed, axons, n_axons, loop_buf, loop_n, starts, ax_start, src_ptr, s_post, s_wact, s_delay, cfg, prm, gid,
+    t, seed, axons, n_axons, loop_src, loop_n, starts, ax_start, src_ptr, s_post, s_wact, s_delay, cfg, prm, gid,
     live, parent, core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, soma_src, out_ptr, out_slot,
     out_axon, slot_ptr, out_buf, route_cost, visit, qmask, pokem, syn_ev,
 ):  # fmt: skip
     """One step of a batch: deliver, update in index order (children before parents), route. Returns the
     number of somas fired (local indices in spk_buf). The fired somas with synapses in this batch are left
-    in loop_buf as sources (loop_n[0] of them) for the next step's delivery; their routes to other actors'
+    in loop_src as sources (loop_n[0] of them) for the next step's delivery; their routes to other actors'
     cores are grouped per destination slot in out_buf.
 
     Event-driven: a compartment is updated only when it holds state (``live``, one byte each; noisy or
@@ -242,7 +242,7 @@ def step(
     always come later in index order). The scan walks their set bits in index order, so the
     compartments at rest cost nothing, not even a branch; each counts as an inactive update.
     """
-    _deliver(t, axons, n_axons, starts, loop_buf, loop_n[0], ax_start, src_ptr, s_post, s_wact, s_delay, Q, qmask,
+    _deliver(t, axons, n_axons, starts, loop_src, loop_n[0], ax_start, src_ptr, s_post, s_wact, s_delay, Q, qmask,
              cnt, cx_core, syn_ev)  # fmt: skip
     sl = t & (Q.shape[0] - 1)
     qrow = Q[sl]
@@ -365,7 +365,7 @@ def step(
     for j in range(n_spk):
         c = soma_src[spk_buf[j]]
         if c >= 0:
-            loop_buf[n_loop] = c
+            loop_src[n_loop] = c
             n_loop += 1
     loop_n[0] = n_loop
     route_events(spk_buf, n_spk, out_ptr, out_slot, out_axon, slot_ptr, out_buf)
@@ -676,7 +676,7 @@ def run_block(t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT, LE, e
     Identical to calling ``step`` (and the learning kernels) once per step: it is that, without Python in
     between.
     """
-    loop_buf, loop_n, spk_buf = S[0], S[1], S[20]
+    loop_src, loop_n, spk_buf = S[0], S[1], S[20]
     n_cx = spk_buf.shape[0]
     spk_ptr[0] = 0
     for s in range(n):
@@ -687,11 +687,11 @@ def run_block(t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT, LE, e
         for k in range(in_ptr[s], in_ptr[s + 1]):
             c = port_src[in_src[k]]
             if c >= 0:
-                loop_buf[m] = c
+                loop_src[m] = c
                 m += 1
         loop_n[0] = m
-        if learning:  # the pre traces see every delivered source: keep them before step() reuses loop_buf
-            ext[:m] = loop_buf[:m]
+        if learning:  # the pre traces see every delivered source: keep them before step() reuses loop_src
+            ext[:m] = loop_src[:m]
         n_spk = step(t, seed, ext[:0], 0, *S)
         base = spk_ptr[s]
         for j in range(n_spk):
