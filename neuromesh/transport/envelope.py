@@ -71,12 +71,9 @@ def decode(data: bytes) -> Envelope:
         _reject(obj)
     out = []
     for i, it in enumerate(items):
-        try:
-            dst, pw = it
-            if type(dst) is not int or dst < 0 or type(it) is not tuple:
-                raise TypeError
-        except (TypeError, ValueError):
+        if type(it) is not tuple or len(it) != 2 or type(it[0]) is not int or it[0] < 0:
             _reject_item(i, it)
+        dst, pw = it
         if type(pw) is tuple and pw and pw[0] != SCHEMA_VERSION:
             raise EnvelopeError("version", f"envelope item {i}: packet schema version {pw[0]!r:.20} is not supported")
         try:
