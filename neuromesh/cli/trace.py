@@ -384,9 +384,8 @@ def _run_endpoints(run: str) -> tuple[str, list[str]]:
 
 
 def _tap(args) -> int:
-    import zenoh
-
     from ..trace.tap import TapSubscriber
+    from ..transport.session import session
     from ..transport.zenoh_config import mesh_config
 
     for name, v in (("--window", args.window), ("--every", args.every)):
@@ -396,8 +395,8 @@ def _tap(args) -> int:
     cfg = mesh_config(connect=args.connect or found or ["tcp/127.0.0.1:7447"], base=args.config)
     view = _TapView(args)
     t_end = None if args.duration is None else time.monotonic() + args.duration
-    with zenoh.open(cfg) as session:
-        sub = TapSubscriber(session, args.run, args.group)
+    with session(cfg) as s:
+        sub = TapSubscriber(s, args.run, args.group)
         print(f"tap: run {args.run}, group {args.group!r}: waiting for spikes (Ctrl-C stops)", flush=True)
         try:
             while not sub.done and (t_end is None or time.monotonic() < t_end):

@@ -51,12 +51,19 @@ def close(session: zenoh.Session, timeout_s: float = CLOSE_TIMEOUT_S) -> bool:
     return True
 
 
+def open_session(cfg: zenoh.Config) -> zenoh.Session:
+    """``zenoh.open(cfg)`` with zenoh's runtimes on one thread pool (RUNTIME) unless ZENOH_RUNTIME says
+    otherwise. Every session of ours opens here (and ends with ``close``), the ROS 2 source's and the
+    tap's included."""
+    os.environ.setdefault("ZENOH_RUNTIME", RUNTIME)
+    return zenoh.open(cfg)
+
+
 @contextmanager
 def session(cfg: zenoh.Config, close_timeout_s: float = CLOSE_TIMEOUT_S) -> Iterator[zenoh.Session]:
-    """``with session(cfg) as s:`` like ``with zenoh.open(cfg)``, with the bounded close above, and zenoh's
-    runtimes on one thread pool (RUNTIME) unless ZENOH_RUNTIME says otherwise."""
-    os.environ.setdefault("ZENOH_RUNTIME", RUNTIME)
-    s = zenoh.open(cfg)
+    """``with session(cfg) as s:`` like ``with zenoh.open(cfg)``, on ``open_session``, with the bounded
+    close above."""
+    s = open_session(cfg)
     try:
         yield s
     finally:

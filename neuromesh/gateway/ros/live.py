@@ -65,6 +65,8 @@ from neuromesh.gateway.ros.decode import (
     stamp_ns,
 )
 from neuromesh.gateway.ros.policy import DropCounts, StampGate
+from neuromesh.transport.session import close as close_session
+from neuromesh.transport.session import open_session
 
 log = logging.getLogger(__name__)
 
@@ -171,7 +173,7 @@ class Ros2LiveSource:
         self._worker = threading.Thread(target=self._work, name="ros2-live-source", daemon=True)
         self._worker.start()
         try:
-            self._session = zenoh.open(self._config)
+            self._session = open_session(self._config)
             zid = str(self._session.info.zid())
             tokens = [rmw.node_token(self._domain, zid, 0, self._namespace, self._node)]
             for entity_id, (topic, (ty, _)) in enumerate(self._topics.items(), start=1):
@@ -194,7 +196,7 @@ class Ros2LiveSource:
             for entity in self._declared:
                 entity.undeclare()
             self._declared.clear()
-            self._session.close()
+            close_session(self._session)
             self._session = None
         if self._worker is not None:
             self._queue.put(None)
