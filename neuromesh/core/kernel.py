@@ -587,6 +587,24 @@ def _requantize(acc, log2_step, lo, hi, stochastic, seed, stream, sgid, t):
     return min(max(z, lo), hi)
 
 
+@njit(cache=True, inline="always")
+def _quiet(table, r0, r1, ep, x0v, y0v):
+    """No row r0..r1 of a spec's rules applies at this epoch: each depends on x0, y0 or u_k, and that is 0.
+    Then every target's sum is its old value and the update can only requantize it (``_settled``)."""
+    for r in range(r0, r1):
+        dep = table[r, 0]
+        if (x0v if dep == 1 else (y0v if dep == 2 else _uk(ep, table[r, 1]))) != 0:
+            return False
+    return True
+
+
+@njit(cache=True, inline="always")
+def _settled(w, log2_step, lo, hi):
+    """``_requantize`` leaves w as it is: a multiple of the step (so no draw either) within the bounds. A
+    delay (step 1, 0..62) and a tag (step 1, -255..255) always are."""
+    return (w & ((1 << log2_step) - 1)) == 0 and lo <= w <= hi
+
+
 @njit(cache=True)
 def learn_epoch(
     t,
@@ -622,7 +640,8 @@ def learn_epoch(
 
     rule_ptr[spec, target] .. rule_ptr[spec, target + 1] slices ``rules`` (targets 0 = w, 1 = d, 2 = t);
     wq[spec] = (log2 precision, lo, hi, num_weight_bits, weight_exp, sign_mode) of its weights. All three
-    targets read the values from before this epoch's update.
+    targets read the values from before this epoch's update. A synapse that no rule term reaches this epoch
+    (``_quiet``: the common case when the epoch is one step) keeps its values, and is counted all the same.
     """
     for j in range(ls_syn.shape[0]):
         sp = ls_spec[j]
@@ -631,11 +650,16 @@ def learn_epoch(
         s = ls_syn[j]
         xsl = ls_x[j]
         ysl = ls_y[j]
+        cnt[cx_core[s_post[s] & POST], CNT_LEARN] += 1
         w0 = np.int64(s_w[s])
-        d0 = np.int64(s_delay[s])
-        g0 = np.int64(s_tag[s]) if s_tag.shape[0] else np.int64(0)
         te = epoch[sp]
         ep = t // te
+        if _quiet(rules, rule_ptr[sp, 0], rule_ptr[sp, 3], ep, x0[xsl], y0[ysl]) and (
+            rule_ptr[sp, 0] == rule_ptr[sp, 1] or _settled(w0, wq[sp, 0], wq[sp, 1], wq[sp, 2])
+        ):
+            continue
+        d0 = np.int64(s_delay[s])
+        g0 = np.int64(s_tag[s]) if s_tag.shape[0] else np.int64(0)
         for tgt in range(3):
             a = rule_ptr[sp, tgt]
             b = rule_ptr[sp, tgt + 1]
@@ -652,7 +676,6 @@ def learn_epoch(
                 s_delay[s] = _requantize(acc, 0, 0, 62, stoch[sp], seed, stream, ls_gid[j], t)
             else:
                 s_tag[s] = _requantize(acc, 0, -255, 255, stoch[sp], seed, stream, ls_gid[j], t)
-        cnt[cx_core[s_post[s] & POST], CNT_LEARN] += 1
     for s in range(x0.shape[0]):
         if due[x_spec[s]]:
             x0[s] = 0
