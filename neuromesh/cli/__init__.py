@@ -6,8 +6,8 @@ import argparse
 import importlib
 import sys
 
-# name -> module providing ``add_arguments(parser)`` and ``run(args) -> int``; the first line of the
-# module docstring is the help text.
+# name -> module providing ``add_arguments(parser)`` and ``run(args) -> int``, and optionally ``RANGES``
+# (see ``out_of_range``); the first line of the module docstring is the help text.
 COMMANDS: dict[str, str] = {
     "slam": "neuromesh.cli.slam",
     "report": "neuromesh.cli.report",
@@ -32,9 +32,38 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+POSITIVE = "positive"  # a RANGES bound: a finite number > 0 (durations, timeouts)
+
+
+def out_of_range(args: argparse.Namespace, ranges: dict[str, int | str]) -> str | None:
+    """The first numeric option outside its range, worded for the user; None when all are in range.
+
+    ``ranges`` maps an option's dest to its least value (an int) or to POSITIVE. Options left at a default
+    of None are not checked. A command declares them once, as ``RANGES``, so that a negative duration or
+    zero workers is refused here in one line instead of failing deep inside the run."""
+    for dest, bound in ranges.items():
+        v = getattr(args, dest)
+        if v is None:
+            continue
+        ok = (0 < v < float("inf")) if bound == POSITIVE else v >= bound
+        if not ok:
+            need = "a positive number" if bound == POSITIVE else f">= {bound}"
+            return f"--{dest.replace('_', '-')} must be {need}, got {v}"
+    return None
+
+
+def run_checked(args: argparse.Namespace, module, prog: str) -> int:
+    """``module.run(args)``, unless an option is outside the module's RANGES (then one line, exit 2)."""
+    bad = out_of_range(args, getattr(module, "RANGES", {}))
+    if bad is not None:
+        print(f"{prog}: {bad}", file=sys.stderr)
+        return 2
+    return int(module.run(args) or 0)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return int(args._module.run(args) or 0)
+    return run_checked(args, args._module, f"neuromesh {args.command}")
 
 
 if __name__ == "__main__":

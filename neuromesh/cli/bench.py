@@ -33,6 +33,8 @@ from pathlib import Path
 from ..bench.run import bench_local, bench_trace_overhead
 from ..bench.workloads import WORKLOADS
 
+RANGES = {"steps": 1, "max_cx": 1, "repeats": 1}
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.RawDescriptionHelpFormatter

@@ -20,6 +20,10 @@ import json
 import sys
 from pathlib import Path
 
+from . import POSITIVE
+
+RANGES = {"duration": POSITIVE, "domain": 0}
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.RawDescriptionHelpFormatter

@@ -19,12 +19,17 @@ import argparse
 import sys
 from pathlib import Path
 
+from . import POSITIVE
+
 
 def _envs(text: str) -> tuple[str, ...]:
     envs = tuple(e.strip() for e in text.split(",") if e.strip())
     if not envs:
         raise argparse.ArgumentTypeError("give at least one environment, e.g. 1,2,3,4")
     return envs
+
+
+RANGES = {"seeds": 1, "duration": POSITIVE, "jobs": 0, "maze_duration": POSITIVE, "watts_per_core": POSITIVE}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -54,9 +59,6 @@ def run(args: argparse.Namespace) -> int:
     from nets.slam.report import ReportConfig, run_report
     from nets.slam.world.envfile import InvalidEnvironment
 
-    if args.seeds < 1 or args.jobs < 0 or not args.duration > 0:
-        print("neuromesh report: --seeds must be >= 1, --jobs >= 0 and --duration > 0", file=sys.stderr)
-        return 2
     try:
         cfg = ReportConfig(out=args.out, seeds=args.seeds, envs=args.envs, duration=args.duration, jobs=args.jobs,
                            maze=not args.no_maze, maze_duration=args.maze_duration,

@@ -28,6 +28,9 @@ from pathlib import Path
 import numpy as np
 
 from ..transport.zenoh_config import DEFAULT_LEASE_MS
+from . import POSITIVE
+
+RANGES = {"workers": 1, "steps": 0, "max_cx": 1, "lease_ms": 1, "step_timeout": POSITIVE}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

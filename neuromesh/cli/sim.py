@@ -21,6 +21,10 @@ import numpy as np
 
 from nets.slam.world.profiles import NAMES
 
+from . import POSITIVE
+
+RANGES = {"seed": 0, "duration": POSITIVE}
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.RawDescriptionHelpFormatter

@@ -21,6 +21,10 @@ import sys
 import time
 from pathlib import Path
 
+from . import POSITIVE
+
+RANGES = {"seed": 0, "duration": POSITIVE, "workers": 1}
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.RawDescriptionHelpFormatter

@@ -18,6 +18,9 @@ import os
 import sys
 
 from ..transport.zenoh_config import DEFAULT_LEASE_MS
+from . import POSITIVE, run_checked
+
+RANGES = {"worker": 0, "lease_ms": 1, "startup_timeout": POSITIVE}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -60,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     imports every command module, which costs seconds when four workers start on two cores)."""
     parser = argparse.ArgumentParser(prog="neuromesh worker", description=__doc__)
     add_arguments(parser)
-    return run(parser.parse_args(argv))
+    return run_checked(parser.parse_args(argv), sys.modules[__name__], "neuromesh worker")
 
 
 def run(args: argparse.Namespace) -> int:
