@@ -79,7 +79,7 @@ def from_bytes(data: bytes, where: str = "network file") -> Network:
     if doc.get("version") != VERSION:
         raise NetFileError(f"{where}: {FORMAT} version {doc.get('version')!r}; this build reads version {VERSION}")
     try:
-        net = Network(name=doc["name"], seed=int(doc["seed"]))
+        net = Network(name=doc["name"], seed=doc["seed"])
         for g in doc["groups"]:
             if g["neuron"] is None:
                 net.input(g["name"], g["n"])

@@ -203,6 +203,13 @@ class Network:
     _next_gid: int = 0
     _next_syn: int = 0
 
+    def __post_init__(self) -> None:
+        # the seed keys every random draw (model/rng.py) and reaches the kernels as an int64
+        s = self.seed
+        if isinstance(s, bool) or not isinstance(s, int | np.integer) or not 0 <= s < 2**63:
+            raise ValueError(f"network {self.name!r}: seed must be an integer in [0, 2^63), got {s!r:.40}")
+        self.seed = int(s)
+
     # ------------------------------------------------------------------ building
     def group(self, name: str, n: int, neuron: Neuron | Compartment) -> str:
         """Add n neurons built from one prototype (a Compartment is a one-compartment neuron)."""

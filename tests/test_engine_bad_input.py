@@ -97,6 +97,14 @@ def test_unknown_ids_in_probes_and_groups():
         net.group("z", 0, Compartment())
 
 
+@pytest.mark.parametrize("seed", [-1, 2**63, 1.5, "3", True, None])
+def test_a_seed_that_is_not_a_non_negative_int64_is_refused(seed):
+    """Every draw is keyed by the seed; -1 ran (as 2^64 - 1), 2^64 - 1 and "3" failed inside the run."""
+    with pytest.raises(ValueError, match=r"network 'n': seed must be an integer in \[0, 2\^63\), got "):
+        Network(name="n", seed=seed)
+    assert Network(seed=np.int64(2**63 - 1)).seed == 2**63 - 1
+
+
 def test_mapping_fails_clearly_when_a_neuron_cannot_fit():
     net = Network()
     net.group("big", 1, Neuron({"soma": Compartment(), "a": Compartment()}, {"soma": Join("ADD", "a")}))

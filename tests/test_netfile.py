@@ -55,6 +55,11 @@ def test_bad_files_say_what_is_wrong(tmp_path):
     with pytest.raises(netfile.NetFileError, match=rf"connection '{c['name']}'.*delay must be in \[0, 62\].*70"):
         netfile.load(p)
     doc = msgpack.unpackb(data)
+    doc["seed"] = -4
+    p.write_bytes(msgpack.packb(doc))
+    with pytest.raises(netfile.NetFileError, match=r"seed must be an integer in \[0, 2\^63\), got -4"):
+        netfile.load(p)
+    doc = msgpack.unpackb(data)
     del doc["connections"][0]["sign_mode"]
     p.write_bytes(msgpack.packb(doc))
     with pytest.raises(netfile.NetFileError, match="missing or mistyped field"):
