@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .network import Network
+from .network import Network, as_int
 
 
 @dataclass
@@ -25,8 +25,8 @@ class SpikeSchedule:
         if group not in net.groups or not net.groups[group].is_input:
             have = sorted(g.name for g in net.groups.values() if g.is_input)
             raise ValueError(f"spike schedule: {group!r} is not an input group of the network; inputs are {have}")
-        steps = np.asarray(steps, dtype=np.int64).ravel()
-        ids = np.asarray(ids, dtype=np.int64).ravel()
+        steps = as_int(f"spike schedule for {group!r}", "steps", steps).ravel()
+        ids = as_int(f"spike schedule for {group!r}", "ids", ids).ravel()
         if steps.shape != ids.shape:
             raise ValueError(f"spike schedule for {group!r}: steps {steps.shape} and ids {ids.shape} differ in length")
         n = net.groups[group].n

@@ -136,14 +136,17 @@ class Group:
 
     def gids(self, compartment: str | None = None, ids=None) -> np.ndarray:
         """Gids of one compartment (default: the root) of the given neurons (default: all)."""
-        ids = np.arange(self.n) if ids is None else np.asarray(ids, dtype=np.int64)
+        ids = np.arange(self.n) if ids is None else as_int(f"group {self.name!r}", "neuron ids", ids)
         if ids.size and (ids.min() < 0 or ids.max() >= self.n):
             raise ValueError(f"group {self.name!r}: neuron ids must be in [0, {self.n}), got {ids.min()}..{ids.max()}")
         if self.neuron is None:
             if compartment is not None:
                 raise ValueError(f"group {self.name!r} is an input group and has no compartment {compartment!r}")
             return self.base + ids
-        c = self.neuron.index(self.neuron.root if compartment is None else compartment)
+        try:
+            c = self.neuron.index(self.neuron.root if compartment is None else compartment)
+        except ValueError as e:
+            raise ValueError(f"group {self.name!r}: {e}") from None
         return self.base + ids * self.cx_per_neuron + c
 
 
@@ -323,7 +326,7 @@ class Network:
             g.gids(compartment)  # validates the compartment
             n = g.n
         if ids is not None:
-            ids = tuple(int(i) for i in np.asarray(ids).ravel())
+            ids = tuple(as_int(where, "ids", ids).ravel().tolist())
             bad = [i for i in ids if not 0 <= i < n]
             if bad:
                 raise ValueError(f"{where}: ids must be in [0, {n}), got {bad[:5]}")
@@ -382,11 +385,13 @@ def _check_int_array(where: str, field_name: str, a: np.ndarray, lo: int, hi: in
         raise ValueError(f"{where}: {field_name} must be in [{lo}, {hi}] {why}, got {int(bad)}".replace("  ", " "))
 
 
-def _as_int(where: str, field_name: str, x) -> np.ndarray:
+def as_int(where: str, field_name: str, x) -> np.ndarray:
+    """``x`` as int64, refusing what would be silently truncated (1.5, NaN) or is not a number at all."""
     a = np.asarray(x)
     if a.dtype.kind == "f":
         if not np.all(np.isfinite(a)) or not np.all(a == np.round(a)):
-            raise ValueError(f"{where}: {field_name} must hold integers (Loihi mantissas), got non-integer values")
+            bad = a[~np.isfinite(a) | (a != np.round(a))][0]
+            raise ValueError(f"{where}: {field_name} must hold integers, got {bad}")
     elif a.dtype.kind not in "iub":
         raise ValueError(f"{where}: {field_name} must be numeric, got dtype {a.dtype}")
     return a.astype(np.int64)
@@ -394,8 +399,8 @@ def _as_int(where: str, field_name: str, x) -> np.ndarray:
 
 def _edges(where: str, kind: str, n_src: int, n_dst: int, w, delay, pre, post):
     """Normalise every connection kind to explicit (pre, post, w, delay) int64 arrays."""
-    w = _as_int(where, "w", w)
-    delay = _as_int(where, "delay", delay)
+    w = as_int(where, "w", w)
+    delay = as_int(where, "delay", delay)
     if kind in ("dense", "sparse"):
         if pre is not None or post is not None:
             raise ValueError(f"{where}: pre/post are only for kind='edges'")
@@ -416,7 +421,7 @@ def _edges(where: str, kind: str, n_src: int, n_dst: int, w, delay, pre, post):
     else:
         if pre is None or post is None:
             raise ValueError(f"{where}: kind='edges' needs pre and post")
-        pre_a, post_a = _as_int(where, "pre", pre).ravel(), _as_int(where, "post", post).ravel()
+        pre_a, post_a = as_int(where, "pre", pre).ravel(), as_int(where, "post", post).ravel()
         if pre_a.shape != post_a.shape:
             raise ValueError(f"{where}: pre and post must have equal length, got {pre_a.shape} and {post_a.shape}")
         _check_int_array(where, "pre", pre_a, 0, n_src - 1)

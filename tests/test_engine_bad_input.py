@@ -6,6 +6,7 @@ import pytest
 
 from neuromesh.core.batch import CoreBatch
 from neuromesh.flat import flatten
+from neuromesh.inputs import SpikeSchedule
 from neuromesh.mapping import CoreLimits, MappingError, map_network
 from neuromesh.model.compartment import Compartment, Noise
 from neuromesh.model.dendrite import Join, Neuron
@@ -63,7 +64,8 @@ def _net():
         (dict(src="in", dst="a", w=300), r"w must be in \[0, 255\] for sign_mode 'exc', got 300"),
         (dict(src="in", dst="a", w=-3, sign_mode="exc"), r"got -3"),
         (dict(src="in", dst="a", w=1, delay=63), r"delay must be in \[0, 62\].*63"),
-        (dict(src="in", dst="a", w=0.5), r"must hold integers"),
+        (dict(src="in", dst="a", w=0.5), r"w must hold integers, got 0.5"),
+        (dict(src="in", dst="a", w=1, delay=np.nan), r"delay must hold integers, got nan"),
         (dict(src="in", dst="a", w=1, kind="edges", pre=[0, 5], post=[0, 1]), r"pre must be in \[0, 1\].*5"),
         (dict(src="in", dst="a", w=1, weight_exp=9), r"weight_exp must be an integer in \[-8, 7\]"),
         (dict(src="in", dst="a", w=1, sign_mode="both"), r"sign_mode must be one of"),
@@ -103,6 +105,24 @@ def test_a_seed_that_is_not_a_non_negative_int64_is_refused(seed):
     with pytest.raises(ValueError, match=r"network 'n': seed must be an integer in \[0, 2\^63\), got "):
         Network(name="n", seed=seed)
     assert Network(seed=np.int64(2**63 - 1)).seed == 2**63 - 1
+
+
+def test_fractional_or_nan_ids_and_steps_are_refused_not_truncated():
+    """np.asarray(x, int64) would turn 1.5 into 1: a schedule or probe quietly about another step or neuron."""
+    net = _net()
+    with pytest.raises(ValueError, match=r"spike schedule for 'in': steps must hold integers, got 1.5"):
+        SpikeSchedule().add(net, "in", [1.5], [0])
+    with pytest.raises(ValueError, match=r"spike schedule for 'in': ids must hold integers, got nan"):
+        SpikeSchedule().add(net, "in", [1], [np.nan])
+    with pytest.raises(ValueError, match=r"probe on 'a': ids must hold integers, got 0.5"):
+        net.probe("a", "v", ids=[0.5])
+    with pytest.raises(ValueError, match=r"group 'a': neuron ids must hold integers, got 2.5"):
+        net.groups["a"].gids(None, [2.5])
+    with pytest.raises(ValueError, match=r"group 'a': no compartment named 'zz'"):
+        net.probe("a", "v", compartment="zz")
+    s = SpikeSchedule()
+    s.add(net, "in", np.array([1.0, 3.0]), [0, 1])  # integral floats are integers
+    np.testing.assert_array_equal(s.spikes["in"][0], [1, 3])
 
 
 def test_mapping_fails_clearly_when_a_neuron_cannot_fit():
