@@ -92,6 +92,18 @@ def test_zero_length_edges(tmp_path):
     _fails(tmp_path, _env(obstacles=[ob]), "points 3 and 0 coincide at [1.0, 1.0]", "do not repeat the first point")
 
 
+def test_a_closed_obstacle_that_meets_itself_is_refused(tmp_path):
+    bowtie = _obstacle(points=[[1, 1], [2, 2], [2, 1], [1, 2]], closed=True)
+    _fails(tmp_path, _env(obstacles=[bowtie]), "obstacle 0 ('bad')", "edges 0 and 2 cross", "simple polygon")
+    pinched = _obstacle(points=[[1, 1], [3, 1], [3, 3], [2, 1], [1, 3]], closed=True)  # point 3 on edge 0
+    _fails(tmp_path, _env(obstacles=[pinched]), "point 3 lies on edge 0")
+    open_x = _obstacle(points=[[1, 1], [2, 2], [2, 1], [1, 2]])  # an open polyline may cross itself: two walls
+    assert len(_load(tmp_path, _env(obstacles=[open_x])).segments()) == 3
+    c = [[1, 1], [3, 1], [3, 1.5], [1.5, 1.5], [1.5, 2.5], [3, 2.5], [3, 3], [1, 3]]
+    c_shape = _obstacle(points=c, closed=True)
+    assert len(_load(tmp_path, _env(obstacles=[c_shape])).segments()) == 8  # concave, simple
+
+
 def test_unnamed_obstacles_are_named_by_index(tmp_path):
     obs = [{"points": [[1, 1], [2, 1]]}, {"points": [[3, 3], [3, 3]]}]
     _fails(tmp_path, _env(obstacles=obs), "obstacle 1: points 0 and 1 coincide")

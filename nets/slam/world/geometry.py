@@ -107,6 +107,9 @@ class Environment:
             k = (j + 1) % len(p)
             hint = " (closed obstacles close themselves: do not repeat the first point)" if k == 0 else ""
             raise self._error(f"{what}: points {j} and {k} coincide at {p[j].tolist()}, a zero-length edge{hint}")
+        if ob.closed and (where := self_contact(p)) is not None:
+            raise self._error(f"{what}: {where}; a closed obstacle must be a simple polygon (draw shapes that "
+                              "touch as separate obstacles)")  # fmt: skip
 
     def _check_place(self, i: int) -> None:
         x, y = self.places[i]
@@ -239,6 +242,31 @@ def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarr
     s = np.clip(np.sum((pts - a) * e, axis=-1) / np.sum(e * e, axis=-1), 0.0, 1.0)
     diff = pts - (a + s[..., None] * e)
     return np.hypot(diff[..., 0], diff[..., 1])
+
+
+def self_contact(polygon: np.ndarray) -> str | None:
+    """Where a closed polygon crosses or touches itself ("edges 0 and 2 cross", "point 3 lies on edge 1";
+    edge k runs from point k to point k + 1), or None for a simple polygon. Inside and outside of a
+    polygon that meets itself depend on the rule used to tell them, so an obstacle must not."""
+    a = np.asarray(polygon, dtype=np.float64)
+    n = len(a)
+    seg = np.hstack([a, np.roll(a, -1, axis=0)])
+    d = point_segment_distance(a, seg)  # (point, edge)
+    k = np.arange(n)
+    d[k, k] = d[(k + 1) % n, k] = np.inf  # an edge's own ends
+    on = np.argwhere(d < 1e-9)
+    if len(on):
+        return f"point {on[0][0]} lies on edge {on[0][1]}"
+    i, j = np.triu_indices(n, 2)
+    keep = ~((i == 0) & (j == n - 1))  # the closing edge neighbours the first
+    i, j = i[keep], j[keep]
+    p, r = seg[i, :2], seg[i, 2:] - seg[i, :2]
+    q, s = seg[j, :2], seg[j, 2:] - seg[j, :2]
+    cross = (_cross(s, p - q) * _cross(s, p + r - q) < 0) & (_cross(r, q - p) * _cross(r, q + s - p) < 0)
+    if cross.any():
+        b = np.flatnonzero(cross)[0]
+        return f"edges {i[b]} and {j[b]} cross"
+    return None
 
 
 def point_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
