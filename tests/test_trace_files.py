@@ -109,6 +109,28 @@ def test_files_of_another_run_are_refused(tmp_path):
         nt.open(tmp_path / "b")
 
 
+def test_the_run_network_is_read_back_only_if_its_hash_matches(tmp_path, capsys):
+    from neuromesh import netfile
+    from neuromesh.cli import main
+    from tests.test_trace_util import probed_network
+
+    traced_run(tmp_path / "r", SEED)
+    net = probed_network(SEED)[0]
+    t = nt.open(tmp_path / "r")
+    assert netfile.to_bytes(t.network()) == netfile.to_bytes(net)
+    assert main(["trace", "info", str(tmp_path / "r")]) == 0
+    assert "network file network.nmnet: sha256 matches the manifest" in capsys.readouterr().out
+    other = probed_network(SEED + 1)[0]
+    netfile.save(other, tmp_path / "r" / "network.nmnet")  # a valid file, but not this run's network
+    with pytest.raises(nt.TraceError, match=r"network.nmnet: sha256 \w{12} is not the manifest's \w{12}"):
+        t.network()
+    assert main(["trace", "info", str(tmp_path / "r")]) == 0  # the traces themselves are still readable
+    assert "was changed or corrupted after the run" in capsys.readouterr().out
+    (tmp_path / "r" / "network.nmnet").unlink()
+    with pytest.raises(nt.TraceError, match="cannot read the run's network file"):
+        t.network()
+
+
 def test_missing_worker_file_leaves_no_step_known(tmp_path):
     traced_run(tmp_path / "r", SEED, workers=2)
     (tmp_path / "r" / "worker-1.nmtrace").unlink()

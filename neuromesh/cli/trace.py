@@ -139,6 +139,12 @@ def _info(args) -> int:
     print(f"  started {m.get('started')}, ended {m.get('ended')}; command: {' '.join(m.get('command', []))}")
     if m.get("error"):
         print(f"  error: {m['error']}")
+    if net.get("file"):
+        try:
+            tr.network_bytes()
+            print(f"  network file {net['file']}: sha256 matches the manifest")
+        except TraceError as e:
+            print(f"  network file: {e}")
     place = m["placement"]
     print(f"  {m['mapping']['n_cores']} cores, {len(place['actors'])} actors ({place['batching']} batching), "
           f"{len(tr.files)} worker files")  # fmt: skip

@@ -125,6 +125,37 @@ class Trace:
         """One line per file: where it ends and how."""
         return [f.describe() for f in self.files]
 
+    # ------------------------------------------------------------------ the network
+    def network_bytes(self) -> bytes:
+        """The network file the run kept beside its traces, checked against the manifest's sha256: a file
+        changed after the run describes another network than the one these spikes came from."""
+        import hashlib
+
+        net = self.manifest.get("network", {})
+        if not net.get("file"):
+            raise TraceError(f"{self.run_dir}: run {self.run_id} did not keep its network file")
+        path = self.run_dir / net["file"]
+        try:
+            data = path.read_bytes()
+        except OSError as e:
+            raise TraceError(f"{path}: cannot read the run's network file ({e.strerror})") from None
+        got = hashlib.sha256(data).hexdigest()
+        if got != net.get("hash"):
+            raise TraceError(f"{path}: sha256 {got[:12]} is not the manifest's {str(net.get('hash'))[:12]}: the "
+                             "network file was changed or corrupted after the run")  # fmt: skip
+        return data
+
+    def network(self):
+        """The run's ``Network`` (to run it again, or to look up what a gid is). Unlike the rest of the reader
+        this needs the engine (``neuromesh.netfile``)."""
+        from .. import netfile
+
+        data = self.network_bytes()
+        try:
+            return netfile.from_bytes(data, str(self.run_dir / self.manifest["network"]["file"]))
+        except netfile.NetFileError as e:
+            raise TraceError(str(e)) from None
+
     # ------------------------------------------------------------------ lookups
     def group(self, name: str) -> dict:
         if name not in self.groups:
