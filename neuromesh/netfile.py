@@ -76,7 +76,7 @@ def from_bytes(data: bytes, where: str = "network file") -> Network:
         raise NetFileError(f"{where}: not a readable msgpack document ({type(e).__name__}: {e})") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise NetFileError(f"{where}: not a {FORMAT} file")
-    if doc.get("version") != VERSION:
+    if type(doc.get("version")) is not int or doc["version"] != VERSION:
         raise NetFileError(f"{where}: {FORMAT} version {doc.get('version')!r}; this build reads version {VERSION}")
     try:
         net = Network(name=doc["name"], seed=doc["seed"])
@@ -99,7 +99,7 @@ def from_bytes(data: bytes, where: str = "network file") -> Network:
             net.probe(p["target"], p["var"], compartment=p["compartment"], ids=p["ids"], every=p["every"])
     except NetFileError:
         raise
-    except (KeyError, TypeError) as e:
+    except (KeyError, TypeError, AttributeError, IndexError) as e:  # a field of the wrong shape
         raise NetFileError(f"{where}: missing or mistyped field ({type(e).__name__}: {e})") from None
     except ValueError as e:
         raise NetFileError(f"{where}: {e}") from None

@@ -207,6 +207,7 @@ class Network:
     _next_syn: int = 0
 
     def __post_init__(self) -> None:
+        _check_name("network", self.name)  # it names the network in manifests, reports and errors
         # the seed keys every random draw (model/rng.py) and reaches the kernels as an int64
         s = self.seed
         if isinstance(s, bool) or not isinstance(s, int | np.integer) or not 0 <= s < 2**63:

@@ -107,6 +107,12 @@ def test_a_seed_that_is_not_a_non_negative_int64_is_refused(seed):
     assert Network(seed=np.int64(2**63 - 1)).seed == 2**63 - 1
 
 
+@pytest.mark.parametrize("name", [None, "", "a/b", "a.b", 3])
+def test_a_network_name_that_is_not_a_name_is_refused(name):
+    with pytest.raises(ValueError, match=r"network name must match"):
+        Network(name=name)
+
+
 def test_fractional_or_nan_ids_and_steps_are_refused_not_truncated():
     """np.asarray(x, int64) would turn 1.5 into 1: a schedule or probe quietly about another step or neuron."""
     net = _net()

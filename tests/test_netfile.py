@@ -54,6 +54,20 @@ def test_bad_files_say_what_is_wrong(tmp_path):
     p.write_bytes(msgpack.packb(doc))
     with pytest.raises(netfile.NetFileError, match=rf"connection '{c['name']}'.*delay must be in \[0, 62\].*70"):
         netfile.load(p)
+    for field, value, msg in (
+        ("name", None, r"network name must match .*got None"),
+        ("version", True, r"version True; this build reads version 1"),
+    ):
+        doc = msgpack.unpackb(data)
+        doc[field] = value
+        p.write_bytes(msgpack.packb(doc))
+        with pytest.raises(netfile.NetFileError, match=msg):
+            netfile.load(p)
+    doc = msgpack.unpackb(data)
+    doc["groups"][1]["neuron"]["joins"] = 7  # found by fuzzing: an AttributeError escaped
+    p.write_bytes(msgpack.packb(doc))
+    with pytest.raises(netfile.NetFileError, match="missing or mistyped field"):
+        netfile.load(p)
     doc = msgpack.unpackb(data)
     doc["seed"] = -4
     p.write_bytes(msgpack.packb(doc))
