@@ -229,7 +229,7 @@ class CoreBatch:
         self._step_args = (self.loop_src,) + self._step_args[1:]
         self._ext = np.zeros(len(self.loop_src), np.int64)
         L = self._learning
-        self._block_learning = (L.lt_args, L.le_args, L.epoch, np.zeros(len(L.epoch), np.bool_)) if L else _NO_LEARNING
+        self._block_learning = (L.lt_args, L.le_args, L.epoch, L.due) if L else _NO_LEARNING
         return True
 
     def run_block(self, t0: int, n: int, in_ptr: np.ndarray, in_src: np.ndarray, spk_ptr: np.ndarray,
@@ -358,6 +358,7 @@ class _LearningState:
         self.ty = np.zeros(n_y, np.int64)
         specs = flat.learning
         self.epoch = np.array([s.t_epoch for s in specs], np.int64)
+        self.due = np.zeros(len(specs), np.bool_)  # kernel.learn's scratch: which specs end an epoch now
         self.xhist = np.zeros((int(self.epoch.max()), n_x, 2), np.int64)
         self.yhist = np.zeros((int(self.epoch.max()), n_y, 3), np.int64)
         self.decay = np.stack([s.trace_decay for s in specs])
@@ -397,7 +398,4 @@ class _LearningState:
                 self.stoch, self.rule_ptr, self.rules, self.wq, b.counters, b.cx_core, b.s_post)  # fmt: skip
 
     def step(self, t: int, srcs: np.ndarray) -> None:
-        K.learn_traces(t, self.b.seed, srcs, *self.lt_args)
-        due = t % self.epoch == 0
-        if due.any():
-            K.learn_epoch(t, self.b.seed, due, *self.le_args)
+        K.learn(t, self.b.seed, srcs, self.lt_args, self.le_args, self.epoch, self.due)

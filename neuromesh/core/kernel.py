@@ -687,12 +687,25 @@ def learn_epoch(
 
 
 @njit(cache=True)
+def learn(t, seed, srcs, LT, LE, epoch, due):
+    """Step t's learning: traces (pre impulses for ``srcs``, the batch sources delivered at t; post for the
+    somas fired at t), then the rules of every spec whose epoch ends at t (``due`` is scratch). ``LT`` /
+    ``LE``: learn_traces' / learn_epoch's arguments after their leading (t, seed, srcs) / (t, seed, due)."""
+    learn_traces(t, seed, srcs, *LT)
+    any_due = False
+    for k in range(epoch.shape[0]):
+        due[k] = t % epoch[k] == 0
+        any_due = any_due or due[k]
+    if any_due:
+        learn_epoch(t, seed, due, *LE)
+
+
+@njit(cache=True)
 def run_block(t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT, LE, epoch, due, spk_ptr, spk_out):
     """Up to ``n`` steps from t0 in one call, for a batch whose only input is a source known in advance
     (``in_src[in_ptr[s]:in_ptr[s+1]]``: the source's local ids firing at step t0 + s; ``port_src``: their
     batch source ids, -1 for one without synapses here). ``S`` is ``step``'s argument tuple after (t, seed,
-    axons, n_axons); ``LT`` / ``LE`` those of learn_traces / learn_epoch after their leading (t, seed, srcs) /
-    (t, seed, due).
+    axons, n_axons); ``LT``, ``LE``, ``epoch``, ``due`` those of ``learn``.
 
     The fired somas of step t0 + s are spk_out[spk_ptr[s]:spk_ptr[s+1]]. Stops early (returns the number of
     steps done) when spk_out could not hold one more step's worth, so the caller can drain and go on.
@@ -721,11 +734,5 @@ def run_block(t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT, LE, e
             spk_out[base + j] = spk_buf[j]
         spk_ptr[s + 1] = base + n_spk
         if learning:
-            learn_traces(t, seed, ext[:m], *LT)
-            any_due = False
-            for k in range(epoch.shape[0]):
-                due[k] = t % epoch[k] == 0
-                any_due = any_due or due[k]
-            if any_due:
-                learn_epoch(t, seed, due, *LE)
+            learn(t, seed, ext[:m], LT, LE, epoch, due)
     return n
