@@ -43,6 +43,39 @@ def _unpack(data: bytes, what: str) -> dict:
     return doc
 
 
+# the types a job's fields may hold on arrival (None: the field may be null). A job crosses the network,
+# so a worker refuses a malformed one here, by field, instead of failing somewhere inside the run.
+_JOB_TYPES: dict[str, tuple] = {
+    "run": (str,), "n_workers": (int,), "steps": (int,), "network": (bytes,), "network_hash": (str,),
+    "placement": (list,), "batching": (str,), "limits": (dict,), "inputs": (list, None), "source": (str, None),
+    "source_worker": (int,), "barrier_only": (bool,), "step_timeout_s": (int, float), "trace_dir": (str, None),
+    "manifest": (dict, None), "tap": (bool,),
+}  # fmt: skip
+
+
+def _check_job(d: dict) -> None:
+    for name, v in d.items():
+        kinds = _JOB_TYPES.get(name)
+        if kinds is None:
+            raise ControlError(f"job: unknown field {name!r:.40}")
+        types = tuple(k for k in kinds if k is not None)
+        if not ((v is None and None in kinds) or (isinstance(v, types) and (bool in types or type(v) is not bool))):
+            want = " or ".join("null" if k is None else k.__name__ for k in kinds)
+            raise ControlError(f"job: {name} must be {want}, got {type(v).__name__} {v!r:.40}")
+    n = d.get("n_workers", 1)
+    if n < 1 or d.get("steps", 0) < 0 or not 0 <= d.get("source_worker", 0) < n:
+        raise ControlError(f"job: n_workers {n}, steps {d.get('steps')!r}, source_worker {d.get('source_worker')!r} "
+                           "are out of range")  # fmt: skip
+    if not all(type(w) is int and 0 <= w < n for w in d.get("placement", [])):
+        raise ControlError(f"job: placement must list a worker in [0, {n}) for each core")
+    if not 0 < d.get("step_timeout_s", 1.0) < float("inf"):
+        raise ControlError(f"job: step_timeout_s must be a positive number, got {d['step_timeout_s']!r}")
+    try:
+        CoreLimits(**d.get("limits", {}))
+    except (TypeError, ValueError) as e:
+        raise ControlError(f"job: limits: {e}") from None
+
+
 @dataclass
 class Job:
     run: str
@@ -77,8 +110,9 @@ class Job:
     @classmethod
     def decode(cls, data: bytes) -> Job:
         d = _unpack(data, "job")
-        if d.pop("version", None) != JOB_VERSION:
+        if type(d.get("version")) is not int or d.pop("version") != JOB_VERSION:
             raise ControlError(f"job: version must be {JOB_VERSION}")
+        _check_job(d)
         try:
             if d.get("inputs") is not None:
                 lens, flat = (unpack_array(a, "job inputs") for a in d["inputs"])
