@@ -77,8 +77,15 @@ def test_only_control_errors_escape_any_mutated_job():
 
 
 def test_results_and_commands_refuse_garbage():
-    with pytest.raises(ControlError, match="result"):
-        WorkerResult.decode(msgpack.packb({"version": 1, "worker": 0, "parts": 3}))
+    good = WorkerResult(1, True, None, 5, [], np.zeros((3, 8), np.int64), 10, {"pid": 1})
+    got = WorkerResult.decode(good.encode())
+    assert (got.worker, got.ok, got.last_step, got.stats) == (1, True, 5, {"pid": 1})
+    d = msgpack.unpackb(good.encode(), strict_map_key=False)
+    for field, v, msg in (("worker", True, "worker must be int, got bool"), ("ok", [1], "ok must be bool"),
+                          ("error", {}, "error must be str or null"), ("last_step", -2, "must be >= 0"),
+                          ("parts", 3, "parts must be list"), ("nope", 1, "unknown field 'nope'")):  # fmt: skip
+        with pytest.raises(ControlError, match=f"result of worker .*{msg}"):
+            WorkerResult.decode(msgpack.packb(d | {field: v}, use_bin_type=True))
     assert parse_command(command("abort", "why")) == ("abort", "why")
     for bad in (b"\xc1", msgpack.packb({"cmd": "reboot"}), msgpack.packb([1, 2])):
         with pytest.raises(ControlError):

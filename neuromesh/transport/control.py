@@ -53,15 +53,27 @@ _JOB_TYPES: dict[str, tuple] = {
 }  # fmt: skip
 
 
-def _check_job(d: dict) -> None:
+# the same for a worker's result (its parts and counters are checked as they are unpacked)
+_RESULT_TYPES: dict[str, tuple] = {
+    "version": (int,), "worker": (int,), "ok": (bool,), "error": (str, None), "last_step": (int,), "parts": (list,),
+    "counters": (dict,), "synapse_bytes": (int,), "stats": (dict,),
+}  # fmt: skip
+
+
+def _check_types(what: str, d: dict, table: dict[str, tuple]) -> None:
+    """Each field of ``d`` is one of the types ``table`` lists for it (bool is not taken for int)."""
     for name, v in d.items():
-        kinds = _JOB_TYPES.get(name)
+        kinds = table.get(name)
         if kinds is None:
-            raise ControlError(f"job: unknown field {name!r:.40}")
+            raise ControlError(f"{what}: unknown field {name!r:.40}")
         types = tuple(k for k in kinds if k is not None)
         if not ((v is None and None in kinds) or (isinstance(v, types) and (bool in types or type(v) is not bool))):
             want = " or ".join("null" if k is None else k.__name__ for k in kinds)
-            raise ControlError(f"job: {name} must be {want}, got {type(v).__name__} {v!r:.40}")
+            raise ControlError(f"{what}: {name} must be {want}, got {type(v).__name__} {v!r:.40}")
+
+
+def _check_job(d: dict) -> None:
+    _check_types("job", d, _JOB_TYPES)
     n = d.get("n_workers", 1)
     if n < 1 or d.get("steps", 0) < 0 or not 0 <= d.get("source_worker", 0) < n:
         raise ControlError(f"job: n_workers {n}, steps {d.get('steps')!r}, source_worker {d.get('source_worker')!r} "
@@ -175,12 +187,13 @@ class WorkerResult:
         d = _unpack(data, "result")
         if d.get("version") != RESULT_VERSION:
             raise ControlError(f"result: version must be {RESULT_VERSION}")
-        where = f"result of worker {d.get('worker')!r}"
+        where = f"result of worker {d.get('worker')!r:.20}"
+        _check_types(where, d, _RESULT_TYPES)
+        if d.get("worker", 0) < 0 or d.get("last_step", 0) < 0 or d.get("synapse_bytes", 0) < 0:
+            raise ControlError(f"{where}: worker, last_step and synapse_bytes must be >= 0")
         try:
-            return cls(int(d["worker"]), bool(d["ok"]), d["error"], int(d["last_step"]),
-                       [part_from_wire(p, where) for p in d["parts"]],
-                       unpack_array(d["counters"], where).astype(np.int64), int(d["synapse_bytes"]),
-                       dict(d["stats"]))  # fmt: skip
+            return cls(d["worker"], d["ok"], d["error"], d["last_step"], [part_from_wire(p, where) for p in d["parts"]],
+                       unpack_array(d["counters"], where).astype(np.int64), d["synapse_bytes"], d["stats"])  # fmt: skip
         except (KeyError, TypeError, ValueError) as e:
             raise ControlError(f"{where}: {type(e).__name__}: {e}") from None
 
