@@ -80,9 +80,11 @@ def test_results_and_commands_refuse_garbage():
     good = WorkerResult(1, True, None, 5, [], np.zeros((3, 8), np.int64), 10, {"pid": 1})
     got = WorkerResult.decode(good.encode())
     assert (got.worker, got.ok, got.last_step, got.stats) == (1, True, 5, {"pid": 1})
+    idle = WorkerResult(0, False, "stopped", -1, [], np.zeros((3, 8), np.int64))  # a source that never stepped
+    assert WorkerResult.decode(idle.encode()).last_step == -1
     d = msgpack.unpackb(good.encode(), strict_map_key=False)
     for field, v, msg in (("worker", True, "worker must be int, got bool"), ("ok", [1], "ok must be bool"),
-                          ("error", {}, "error must be str or null"), ("last_step", -2, "must be >= 0"),
+                          ("error", {}, "error must be str or null"), ("last_step", -2, "last_step >= -1"),
                           ("parts", 3, "parts must be list"), ("nope", 1, "unknown field 'nope'")):  # fmt: skip
         with pytest.raises(ControlError, match=f"result of worker .*{msg}"):
             WorkerResult.decode(msgpack.packb(d | {field: v}, use_bin_type=True))

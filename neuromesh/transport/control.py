@@ -189,8 +189,9 @@ class WorkerResult:
             raise ControlError(f"result: version must be {RESULT_VERSION}")
         where = f"result of worker {d.get('worker')!r:.20}"
         _check_types(where, d, _RESULT_TYPES)
-        if d.get("worker", 0) < 0 or d.get("last_step", 0) < 0 or d.get("synapse_bytes", 0) < 0:
-            raise ControlError(f"{where}: worker, last_step and synapse_bytes must be >= 0")
+        if d.get("worker", 0) < 0 or d.get("last_step", 0) < -1 or d.get("synapse_bytes", 0) < 0:
+            # last_step -1: an input source (first step 0) that never stepped
+            raise ControlError(f"{where}: worker and synapse_bytes must be >= 0, last_step >= -1")
         try:
             return cls(d["worker"], d["ok"], d["error"], d["last_step"], [part_from_wire(p, where) for p in d["parts"]],
                        unpack_array(d["counters"], where).astype(np.int64), d["synapse_bytes"], d["stats"])  # fmt: skip
