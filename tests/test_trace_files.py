@@ -31,6 +31,13 @@ def test_arrays_roundtrip_exactly():
         np.testing.assert_array_equal(a, b)
 
 
+def test_an_array_with_a_shape_that_is_not_sizes_is_refused():
+    d = pack_array(np.arange(6).reshape(2, 3))
+    for shape in (None, [-1], [2, -3], [True, 6], "23"):
+        with pytest.raises(TraceFormatError, match=r"here: bad array \(shape must be a list of sizes"):
+            unpack_array({**d, "shape": shape}, "here")
+
+
 def test_every_cut_of_the_last_frame_is_a_torn_end():
     frames = [encode_frame({"kind": "x", "i": i, "pad": b"a" * i}) for i in range(3)]
     data = MAGIC + b"".join(frames)

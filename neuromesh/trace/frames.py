@@ -44,7 +44,10 @@ def unpack_array(d, where: str) -> np.ndarray:
         dt = np.dtype(d["dtype"])
         if dt.kind not in "iuf":
             raise ValueError(f"dtype {d['dtype']!r} is not a numeric type")
-        return np.frombuffer(d["data"], dtype=dt).reshape(d["shape"])
+        shape = d["shape"]
+        if not (isinstance(shape, list | tuple) and all(type(n) is int and n >= 0 for n in shape)):
+            raise ValueError(f"shape must be a list of sizes, got {shape!r:.40}")  # reshape would take None, -1
+        return np.frombuffer(d["data"], dtype=dt).reshape(shape)
     except (KeyError, TypeError, ValueError) as e:
         raise TraceFormatError(f"{where}: bad array ({e})") from None
 
