@@ -395,7 +395,7 @@ def as_int(where: str, field_name: str, x) -> np.ndarray:
             raise ValueError(f"{where}: {field_name} must hold integers, got {bad}")
     elif a.dtype.kind not in "iub":
         raise ValueError(f"{where}: {field_name} must be numeric, got dtype {a.dtype}")
-    return a.astype(np.int64)
+    return a.astype(np.int64)  # a copy: a connection must not change when the caller reuses its array
 
 
 def _edges(where: str, kind: str, n_src: int, n_dst: int, w, delay, pre, post):

@@ -235,3 +235,19 @@ def test_inbox_rejects_strangers_duplicates_and_steps_outside_the_window():
         ib.put(Packet(9, 1))
     assert ib.ready(0) and not ib.ready(1)
     assert ib.missing(1) == [1, 2]
+
+
+def test_a_network_keeps_copies_of_the_callers_arrays():
+    """Changing an array after handing it over must not change the network (as_int copies)."""
+    net = _net()
+    w, d = np.full((2, 3), 4), np.ones((2, 3), np.int64)
+    net.connect("in", "a", w=w, delay=d)
+    steps, ids = np.array([1, 2]), np.array([0, 1])
+    s = SpikeSchedule()
+    s.add(net, "in", steps, ids)
+    w[:] = 100
+    d[:] = 9
+    steps[:] = 5
+    f = flatten(net)
+    assert f.w.tolist() == [4] * 6 and f.delay.tolist() == [1] * 6
+    assert s.spikes["in"][0].tolist() == [1, 2]
