@@ -384,3 +384,19 @@ def test_ros1_bag_written_by_hand_reads(tmp_path):
     np.testing.assert_allclose(rec.odom_t, [0.0, 0.01, 0.02])
     np.testing.assert_array_equal(rec.odom_omega, [-0.2] * 3)
     np.testing.assert_array_equal(rec.scans, [[2.0, 2.0, 2.0]])
+
+
+def test_a_signalling_nan_pixel_is_no_data_without_a_warning():
+    """A 32FC1 image may hold a signalling NaN (a corrupted or odd driver); numpy warns on casting it."""
+    import warnings
+    from types import SimpleNamespace
+
+    from neuromesh.gateway.ros.decode import depth_image_metres
+
+    raw = np.array([0x7FA00000, 0x3F800000], "<u4").tobytes()  # a signalling NaN, then 1.0
+    msg = SimpleNamespace(encoding="32FC1", is_bigendian=0, height=1, width=2, step=8,
+                          data=np.frombuffer(raw, np.uint8))  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        z = depth_image_metres(msg)
+    assert np.isnan(z[0, 0]) and z[0, 1] == 1.0

@@ -181,7 +181,8 @@ def depth_image_metres(msg) -> np.ndarray:
             f"(need step >= {w * dtype.itemsize} and {h * step} bytes)"
         )
     rows = data[: h * step].reshape(h, step)[:, : w * dtype.itemsize]
-    z = rows.copy().view(dtype).reshape(h, w).astype(np.float64) * scale
+    with np.errstate(invalid="ignore"):  # a signalling NaN in a 32FC1 image warns when cast; it is no data
+        z = rows.copy().view(dtype).reshape(h, w).astype(np.float64) * scale
     z[(z == 0) | np.isnan(z) | (z == -np.inf)] = np.nan
     return z
 
