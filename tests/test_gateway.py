@@ -110,6 +110,18 @@ def test_backwards_stamps_are_dropped_not_reordered():
     assert not any(s == [1] for s in spikes)  # the out-of-order -50 rad/s never acted
 
 
+def test_a_nan_or_infinite_stamp_is_dropped_and_the_stream_goes_on():
+    """A NaN stamp used to stop its stream for good (``NaN <= now`` is never true): odometry went stale for
+    the rest of the run, counted only as stale steps."""
+    rec = _rec(odom_t=np.array([np.nan, 0.0, 0.01, np.inf, 0.02, 0.03]),
+               odom_omega=np.array([-50.0, 1.0, 1.0, -50.0, 1.0, 1.0]))  # fmt: skip
+    assert (rec.start, rec.duration) == (0.0, 0.03)  # the span ignores them too
+    gw = _gw(rec, speed_unit=0.001)
+    spikes = [gw.spikes_at(t).get("speed", np.zeros(0)).tolist() for t in range(1, 200)]
+    assert all(s == [0] for s in spikes)  # 1 rad/s throughout: neither -50 acted, nothing went stale
+    assert gw.counters["odom_bad_stamp"] == 2 and gw.counters["odom_stale_steps"] == 0
+
+
 def test_stale_streams_after_a_gap():
     # odometry stops at 0.03 s: after the 0.2 s timeout omega counts as 0 (no more spikes), counted per step
     gw = _gw(_rec(), speed_unit=0.001, scan_timeout=0.1)

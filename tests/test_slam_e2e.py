@@ -33,3 +33,18 @@ def test_bayesian_neurons_track_the_optimal_product(runs):
     m = runs[True].metrics
     assert len(runs[True].bayes) > 50
     assert m["bi_mean_diff_deg"] < 2.5 and m["bi_std_diff_deg"] < 2.5
+
+
+def test_a_recording_with_nan_samples_and_stamps_runs_and_counts_them():
+    """NaN odometry and stamps used to stop run_slam with 'cannot convert float NaN to integer' (the
+    correction's start from the median speed, the run's span from the first and last stamps)."""
+    from nets.slam.world.sim import simulate
+
+    rec = simulate("2", SimConfig(duration=1.0), seed=0)
+    rec.odom_omega[3] = np.nan
+    rec.odom_t[0] = np.nan
+    rec.scan_t[-1] = np.nan
+    run = run_slam("2", 0, None, recording=rec)
+    g = run.metrics["gateway"]
+    assert g["odom_nonfinite"] == 1 and g["odom_bad_stamp"] == 1 and g["scan_bad_stamp"] == 1
+    assert run.steps == int(round(rec.duration / 0.001)) and np.isfinite(run.metrics["heading_error_mean_deg"])

@@ -183,7 +183,7 @@ def snn_job(env: str, seed: int, duration: float | None, visual: bool = True, pl
     run = run_slam(env, seed, recording=rec, visual=visual)
     cpu, wall = time.process_time() - c0, time.perf_counter() - w0
     p, r = run.params, run.result
-    t0 = min(rec.odom_t[0], rec.scan_t[0])
+    t0 = rec.start
     model = LoihiEnergyModel()
     loihi = model.estimate(r.counters, rec.duration, steps=run.steps, dt=p.dt)
     err = run.error_deg if run.error_deg is not None else np.full(len(run.t), np.nan)
@@ -266,7 +266,7 @@ def baselines_job(
     bins = SlamParams().bins  # the SNN's discretisation, for the filters that share it
     reach = float(bins.level_edges[-1])
     meter = CpuEnergyMeter(**(meter_args or {}))
-    t0 = min(rec.odom_t[0], rec.scan_t[0])
+    t0 = rec.start
     h0 = float(rec.heading_at([t0])[0])
     n_bins = int(round(2 * np.pi / bins.bin_width))
     params = {

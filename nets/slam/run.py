@@ -99,10 +99,12 @@ def run_slam(
         if correct_after_s is None:
             correct_after_s = min(2 * np.pi / 0.4, duration / 2)
     else:
-        t0 = min(recording.odom_t[0], recording.scan_t[0])
+        t0 = recording.start
         steps = int(round(recording.duration / p.dt))
     if correct_after_s is None:
-        omega = np.median(np.abs(recording.odom_omega)) or 0.4
+        w = np.abs(recording.odom_omega)
+        omega = float(np.median(w[np.isfinite(w)])) if np.isfinite(w).any() else 0.0
+        omega = omega or 0.4  # the nominal speed for a robot that does not turn
         correct_after_s = min(2 * np.pi / omega, recording.duration / 2)
     net = build_slam_network(p, visual=visual, seed=seed)
     for g in GROUPS if record_all else ("hd", "ol", "bi"):

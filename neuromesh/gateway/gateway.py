@@ -14,6 +14,7 @@ Input policy (every case counted in ``counters``; nothing is silently reordered 
   * a scan whose length differs from the bearings: rejected with ``GatewayInputError`` (a push API
     caller gets the error; the frame is not used).
   * a stamp earlier than the previous one of its stream: the sample is dropped (``*_backwards``).
+  * a stamp that is NaN or infinite: the sample is dropped (``*_bad_stamp``); it cannot be placed in time.
   * a gap longer than the stream's timeout: after the timeout the stream counts as stale — ω = 0 for
     odometry (``odom_stale_steps``), no depth evidence for scans (``scan_stale_steps``) — until data
     resume; a jump forward is otherwise fine (the hold covers it).
@@ -31,7 +32,7 @@ from ..network import Network
 from ..runtime.source import Source
 from .depth import DepthBins
 from .encoders import PhaseEncoder, SignedRateEncoder, level_neurons
-from .recording import Recording
+from .recording import Recording, stamp_span
 from .streams import LiveStreams
 
 
@@ -101,8 +102,14 @@ class _Stream:
         """Consume every sample with stamp <= now (``ok(i)`` filters invalid ones); return (stamps, indices)
         of the held sample before them followed by the accepted ones, for per-step lookups."""
         stamps, idx = ([self.last_t], [self.current]) if self.current is not None else ([], [])
-        while self.i < len(self.t) and self.t[self.i] <= now:
+        while self.i < len(self.t):
             i = self.i
+            if not np.isfinite(self.t[i]):  # before the <= test, which a NaN would fail forever
+                self.i += 1
+                self.counters[f"{self.name}_bad_stamp"] += 1
+                continue
+            if self.t[i] > now:
+                break
             self.i += 1
             if self.t[i] < self.last_t:
                 self.counters[f"{self.name}_backwards"] += 1
@@ -152,10 +159,10 @@ class SensorGateway:
         for p in config.pulses:
             if p.group not in net.groups or not net.groups[p.group].is_input:
                 raise ValueError(f"gateway: pulse group {p.group!r} is not an input group of the network")
-        self.counters = {k: 0 for k in ("odom_nonfinite", "odom_backwards", "scan_backwards", "depth_nan_rays",
-                                        "depth_far_rays", "depth_invalid_rays", "odom_stale_steps",
-                                        "scan_stale_steps")}  # fmt: skip
-        self.t0 = t0 if t0 is not None else min(a[0] for a in (recording.odom_t, recording.scan_t) if len(a))
+        self.counters = {k: 0 for k in ("odom_nonfinite", "odom_backwards", "scan_backwards", "odom_bad_stamp",
+                                        "scan_bad_stamp", "depth_nan_rays", "depth_far_rays", "depth_invalid_rays",
+                                        "odom_stale_steps", "scan_stale_steps")}  # fmt: skip
+        self.t0 = t0 if t0 is not None else stamp_span(recording.odom_t, recording.scan_t)[0]
         self.speed = SignedRateEncoder(config.speed_unit, config.dt)
         self.place = PhaseEncoder(config.place_period, config.place_phase)
         self._odom = _Stream(recording.odom_t, "odom", self.counters)

@@ -30,6 +30,14 @@ def wrap_angle(a):
     return (np.asarray(a, dtype=np.float64) + np.pi) % (2 * np.pi) - np.pi
 
 
+def stamp_span(*streams) -> tuple[float, float]:
+    """(first, last) finite stamp over the streams, (0, 0) if none. A NaN or infinite stamp cannot be
+    placed in time: the gateway drops that sample (``*_bad_stamp``), and it must not move the span."""
+    t = np.concatenate([np.asarray(a, np.float64).ravel() for a in streams]) if streams else np.zeros(0)
+    t = t[np.isfinite(t)]
+    return (float(t.min()), float(t.max())) if t.size else (0.0, 0.0)
+
+
 @dataclass
 class Recording:
     odom_t: np.ndarray  # (n_odom,) s
@@ -60,10 +68,13 @@ class Recording:
         self.validate()
 
     @property
+    def start(self) -> float:
+        return stamp_span(self.odom_t, self.scan_t)[0]
+
+    @property
     def duration(self) -> float:
-        ends = [a[-1] for a in (self.odom_t, self.scan_t) if len(a)]
-        starts = [a[0] for a in (self.odom_t, self.scan_t) if len(a)]
-        return float(max(ends) - min(starts)) if ends else 0.0
+        first, last = stamp_span(self.odom_t, self.scan_t)
+        return last - first
 
     def validate(self) -> None:
         """Shape and ordering checks; the values themselves are policed by the gateway."""
