@@ -211,3 +211,16 @@ def test_blocks_equal_single_steps_on_a_simulated_run():
     for s, (x, y) in enumerate(zip(single, blocked, strict=True)):
         np.testing.assert_array_equal(x, y, err_msg=f"step {s + 1}")
     assert a.counters == b.counters
+
+
+def test_a_live_scan_whose_ranges_do_not_match_its_bearings_is_dropped_and_counted():
+    """Otherwise the gateway would only find out steps later, inside the run, with a GatewayInputError."""
+    from neuromesh.gateway.streams import LiveStreams
+
+    s = LiveStreams()
+    bearings = np.radians([-8.0, -2.0, 2.0, 8.0])
+    s.push_scan(0.0, [1.0, 1.0, 1.0], bearings, 0.1, 2.5)  # three ranges for four bearings
+    s.push_scan(0.01, [[1.0] * 4], bearings, 0.1, 2.5)  # a 2-D scan
+    assert s.counters["scan_wrong_layout"] == 2 and s.ray_bearings is None and not s.scans
+    s.push_scan(0.02, [1.0, 1.2, 1.4, 3.0], bearings, 0.1, 2.5)
+    assert len(s.scans) == len(s.scan_t) == 1 and s.ray_bearings is not None

@@ -6,8 +6,9 @@ thread and the gateway consumes them in stamp order at each step. Appends store 
 stamp, so whenever the gateway sees a stamp its value is already there (list appends are atomic under
 the GIL; nothing else is shared).
 
-A scan whose ray layout differs from the first scan's is dropped and counted (``scan_wrong_layout``):
-the encoder's bins were fixed by that first scan, and silently re-binning would shift every bearing.
+A scan whose ray layout differs from the first scan's, or whose ranges do not match its bearings one to
+one, is dropped and counted (``scan_wrong_layout``): the encoder's bins were fixed by that first scan,
+and silently re-binning would shift every bearing.
 """
 
 from __future__ import annotations
@@ -37,12 +38,16 @@ class LiveStreams:
 
     def push_scan(self, t: float, ranges, bearings, range_min: float, range_max: float) -> None:
         bearings = np.asarray(bearings, dtype=np.float64)
+        ranges = np.asarray(ranges, dtype=np.float64)
+        if ranges.shape != bearings.shape or bearings.ndim != 1:  # one range per bearing, or no scan at all
+            self.counters["scan_wrong_layout"] += 1
+            return
         if self.ray_bearings is None:
             self.ray_bearings, self.range_min, self.range_max = bearings.copy(), float(range_min), float(range_max)
         elif bearings.shape != self.ray_bearings.shape or not np.allclose(bearings, self.ray_bearings, atol=1e-6):
             self.counters["scan_wrong_layout"] += 1
             return
-        self.scans.append(np.asarray(ranges, dtype=np.float64).copy())
+        self.scans.append(ranges.copy())
         self.scan_t.append(float(t))
 
     def push_truth(self, t: float, heading: float) -> None:
