@@ -73,14 +73,20 @@ def load_schedule(path: Path, net):
 
     sched = SpikeSchedule()
     try:
-        with np.load(path) as z:
-            groups = sorted({k.rsplit(".", 1)[0] for k in z.files})
-            for g in groups:
-                if f"{g}.steps" not in z.files or f"{g}.ids" not in z.files:
-                    raise ValueError(f"{path}: group {g!r} needs both '{g}.steps' and '{g}.ids'")
+        z = np.load(path)
+    except (OSError, ValueError) as e:  # numpy's word for a file that is not .npy/.npz speaks of pickles
+        why = e.strerror if isinstance(e, OSError) and e.strerror else "not a .npz archive"
+        raise ValueError(f"{path}: cannot read the schedule ({why})") from None
+    if not isinstance(z, np.lib.npyio.NpzFile):
+        raise ValueError(f"{path}: a schedule is a .npz archive of '<group>.steps' and '<group>.ids' arrays")
+    with z:
+        for g in sorted({k.rsplit(".", 1)[0] for k in z.files}):
+            if f"{g}.steps" not in z.files or f"{g}.ids" not in z.files:
+                raise ValueError(f"{path}: group {g!r} needs both '{g}.steps' and '{g}.ids'")
+            try:
                 sched.add(net, g, z[f"{g}.steps"], z[f"{g}.ids"])
-    except (OSError, ValueError) as e:
-        raise ValueError(f"{path}: {e}") from None
+            except ValueError as e:
+                raise ValueError(f"{path}: {e}") from None
     return sched
 
 
