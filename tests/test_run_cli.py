@@ -1,4 +1,5 @@
-"""`neuromesh run --schedule FILE`: a schedule that cannot be used is one line naming the file, exit 2."""
+"""`neuromesh run`'s inputs: a schedule that cannot be used, a zenoh config that cannot be read, an output
+directory that already holds a run: one line naming the file, exit 2, nothing written."""
 
 from __future__ import annotations
 
@@ -51,3 +52,37 @@ def test_a_bad_schedule_is_one_line_naming_the_file(netpath, tmp_path, capsys, k
     assert rc == 2 and err.count("\n") == 1 and err.startswith(f"neuromesh run: {sched}: "), err
     assert msg in err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    "text, msg",
+    [("{ garbage", "line 1, column 1: expected array"), (None, "No such file or directory")],
+)
+def test_a_bad_zenoh_config_is_one_line(netpath, tmp_path, capsys, text, msg):
+    cfg = tmp_path / "z.json5"
+    if text is not None:
+        cfg.write_text(text)
+    rc = main(["run", str(netpath), "--workers", "1", "--steps", "5", "--out", str(tmp_path / "out"),
+               "--config", str(cfg)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and f"neuromesh run: zenoh config {cfg}: " in err and msg in err, err
+    from neuromesh.cli import worker
+
+    assert worker.main(["--run", "r", "--worker", "0", "--config", str(cfg)]) == 2  # a worker on another host
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"neuromesh worker: zenoh config {cfg}: " in err and msg in err, err
+
+
+def test_a_second_run_into_the_same_directory_is_refused_and_the_first_kept(netpath, tmp_path, capsys):
+    """The launcher used to overwrite the first run's manifest, then fail in the worker on its trace file."""
+    out = tmp_path / "out"
+    argv = ["run", str(netpath), "--workers", "1", "--steps", "5", "--out", str(out)]
+    assert main(argv) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    capsys.readouterr()
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.strip() == f"neuromesh run: {out}: already holds a run (manifest.json); trace into a new directory"
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+    assert main(["slam", "--env", "2", "--duration", "0.1", "--trace", "--quiet", "--out", str(out)]) == 2
+    assert "already holds a run" in capsys.readouterr().err

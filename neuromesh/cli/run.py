@@ -96,6 +96,8 @@ def run(args: argparse.Namespace) -> int:
     from ..placement import auto_placement, load_placement, save_placement
     from ..report import format_report, resource_report
     from ..runtime.launcher import Launcher, MeshError
+    from ..trace.run import check_new_run_dir
+    from ..transport.zenoh_config import read_config
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s launcher %(levelname)s %(message)s")
     try:
@@ -112,6 +114,9 @@ def run(args: argparse.Namespace) -> int:
         else:
             placement = auto_placement(mapping, args.workers)
         spawn = None if args.spawn is None else [int(x) for x in args.spawn.split(",") if x]
+        check_new_run_dir(args.out)  # before the reports below overwrite an earlier run's
+        if args.config is not None:
+            read_config(args.config)  # refused before the report, not once workers start
         args.out.mkdir(parents=True, exist_ok=True)
         rep = resource_report(net, mapping, placement)
         (args.out / "report.json").write_text(json.dumps(rep, indent=1))

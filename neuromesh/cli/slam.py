@@ -89,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
     from nets.slam.plots import write_all
     from nets.slam.run import run_slam
     from nets.slam.world.envfile import InvalidEnvironment
+    from neuromesh.trace.run import check_new_run_dir
 
     recording = None
     try:
@@ -97,9 +98,11 @@ def run(args: argparse.Namespace) -> int:
         env = args.env or (None if args.bag is not None else "2")
         if env is not None:
             load_environment(env)
+        if args.trace:  # the metrics and plots may be written again, a trace may not
+            check_new_run_dir(args.out)
         if args.bag is not None:
             recording = _read_bag(args)
-    except (InvalidEnvironment, OSError, ValueError) as e:
+    except (InvalidEnvironment, OSError, ValueError) as e:  # FileExistsError is an OSError
         print(f"neuromesh slam: {e}", file=sys.stderr)
         return 2
     args.out.mkdir(parents=True, exist_ok=True)

@@ -70,6 +70,14 @@ def run(args: argparse.Namespace) -> int:
     """Runs the worker, then leaves the process with ``os._exit``: the worker has reported and closed
     its session (within a bound, transport/session.py), and nothing may keep it alive after that."""
     from ..runtime.worker import WorkerOptions, run_worker
+    from ..transport.zenoh_config import read_config
+
+    if args.config is not None:
+        try:
+            read_config(args.config)
+        except ValueError as e:
+            print(f"neuromesh worker: {e}", file=sys.stderr)
+            return 2
 
     logging.basicConfig(level=logging.INFO, format=f"%(asctime)s worker {args.worker} %(levelname)s %(message)s")
     code = run_worker(

@@ -45,12 +45,13 @@ from ..placement import auto_placement, check_placement
 from ..trace.manifest import NETWORK_FILE, build_manifest, finish_manifest, new_run_id, write_manifest
 from ..trace.probes import TraceOptions, probe_ids
 from ..trace.records import merge_parts
+from ..trace.run import check_new_run_dir
 from ..trace.writer import TraceWriter, worker_file
 from ..transport import control, keys
 from ..transport.control import ControlError, Job, WorkerResult
 from ..transport.membership import Membership
 from ..transport.session import session as zenoh_session
-from ..transport.zenoh_config import DEFAULT_LEASE_MS, free_ports, mesh_config
+from ..transport.zenoh_config import DEFAULT_LEASE_MS, free_ports, mesh_config, read_config
 from .local import RunResult
 from .plan import make_plan
 from .worker import lost_message
@@ -156,7 +157,11 @@ class Launcher:
             raise ValueError(f"spawn must name workers in 0..{self.n - 1}, got {spawn}")
         self.schedule, self.source, self.batching = schedule, source, batching
         self.out_dir = None if out_dir is None else Path(out_dir)
+        if self.out_dir is not None and not barrier_only:
+            check_new_run_dir(self.out_dir)
         self.lease_ms, self.gossip, self.config, self.shm = lease_ms, gossip, config, shm
+        if config is not None:
+            read_config(config)  # a bad file is refused now, not once workers are starting
         self.barrier_only, self.tap = barrier_only, tap
         self.step_timeout_s, self.startup_timeout_s = step_timeout_s, startup_timeout_s
         self.env, self.on_ready, self.connect = env, on_ready, tuple(connect)

@@ -18,13 +18,19 @@ from .probes import TraceOptions
 from .writer import TraceWriter, worker_file
 
 
+def check_new_run_dir(run_dir: str | Path) -> None:
+    """A run directory holds one run: one that has a manifest already is refused before anything is
+    written, since the new run would overwrite the old one's manifest and orphan its trace files."""
+    if (Path(run_dir) / MANIFEST).exists():
+        raise FileExistsError(f"{run_dir}: already holds a run ({MANIFEST}); trace into a new directory")
+
+
 class RunTrace:
     def __init__(self, run_dir: str | Path, net: Network, mapping, plan, steps: int, *, batching: str,
                  options: TraceOptions):  # fmt: skip
         self.run_dir, self.options, self.plan = Path(run_dir), options, plan
+        check_new_run_dir(self.run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        if (self.run_dir / MANIFEST).exists():
-            raise FileExistsError(f"{self.run_dir}: already holds a run ({MANIFEST}); trace into a new directory")
         self.run_id = check_run_id(options.run_id or new_run_id())
         if options.save_network:
             digest, net_file = netfile.save(net, self.run_dir / NETWORK_FILE), NETWORK_FILE

@@ -21,6 +21,7 @@ may turn gossip on so that workers joining through one rendezvous peer find each
 from __future__ import annotations
 
 import json
+import re
 import socket
 from collections.abc import Iterable
 from pathlib import Path
@@ -50,6 +51,21 @@ def tcp(host: str, port: int) -> str:
     return f"tcp/{host}:{port}"
 
 
+def read_config(path: str | Path) -> zenoh.Config:
+    """A zenoh JSON5 config file; a missing or malformed one is a one-line ValueError naming it (zenoh's
+    own error spans lines and ends with a place in zenoh's Rust source, which says nothing to the user)."""
+    try:
+        return zenoh.Config.from_file(str(path))
+    except zenoh.ZError as e:
+        msg = str(e)
+        pos, expected = re.search(r"--> (\d+):(\d+)", msg), re.search(r"= (.+?)( at \S+\.rs:\d+)?\.?$", msg, re.M)
+        if pos and expected:  # a JSON5 syntax error
+            why = f"line {pos[1]}, column {pos[2]}: {expected[1]}"
+        else:
+            why = re.sub(r" at \S+\.rs:\d+\.?$", "", msg.strip().splitlines()[-1])
+        raise ValueError(f"zenoh config {path}: {why}") from None
+
+
 def mesh_config(
     *,
     listen: Iterable[str] = (),
@@ -65,7 +81,7 @@ def mesh_config(
     and without endpoints the session listens nowhere (zenoh's default would be every interface)."""
     if not isinstance(lease_ms, int) or lease_ms < 100:
         raise ValueError(f"lease must be an integer >= 100 ms, got {lease_ms!r}")
-    cfg = zenoh.Config.from_file(str(base)) if base is not None else zenoh.Config()
+    cfg = read_config(base) if base is not None else zenoh.Config()
     listen, connect = list(listen), list(connect)
     settings: dict = {
         "mode": "peer",
