@@ -86,3 +86,17 @@ def test_a_second_run_into_the_same_directory_is_refused_and_the_first_kept(netp
     assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
     assert main(["slam", "--env", "2", "--duration", "0.1", "--trace", "--quiet", "--out", str(out)]) == 2
     assert "already holds a run" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "extra, msg",
+    [
+        (["--spawn", "0,a"], "--spawn must list worker numbers separated by commas, got '0,a'"),
+        # TEST-NET-1 (RFC 5737) is no address of this machine: binding fails, nothing is sent
+        (["--host", "192.0.2.1"], "cannot listen on host '192.0.2.1' (Cannot assign requested address)"),
+    ],
+)
+def test_bad_launch_options_end_in_one_line_naming_them(netpath, tmp_path, capsys, extra, msg):
+    rc = main(["run", str(netpath), "--workers", "1", "--steps", "5", "--out", str(tmp_path / "out"), *extra])
+    err = capsys.readouterr().err
+    assert rc == 2 and msg in err and err.strip().splitlines()[-1].startswith("neuromesh run: "), err

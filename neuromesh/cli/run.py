@@ -113,6 +113,8 @@ def run(args: argparse.Namespace) -> int:
                 raise ValueError(f"{args.placement} places {placement.max() + 1} workers, --workers is {args.workers}")
         else:
             placement = auto_placement(mapping, args.workers)
+        if args.spawn is not None and not all(x.strip().isdecimal() for x in args.spawn.split(",") if x):
+            raise ValueError(f"--spawn must list worker numbers separated by commas, got {args.spawn!r}")
         spawn = None if args.spawn is None else [int(x) for x in args.spawn.split(",") if x]
         check_new_run_dir(args.out)  # before the reports below overwrite an earlier run's
         if args.config is not None:

@@ -39,9 +39,11 @@ def free_ports(n: int, host: str = "127.0.0.1") -> list[int]:
     try:
         for _ in range(n):
             s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-            s.bind((host, 0))
             socks.append(s)
+            s.bind((host, 0))
         return [s.getsockname()[1] for s in socks]
+    except OSError as e:  # "[Errno 99] Cannot assign requested address" names neither the host nor why
+        raise OSError(f"cannot listen on host {host!r} ({e.strerror}): is it an address of this machine?") from None
     finally:
         for s in socks:
             s.close()
