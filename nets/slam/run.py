@@ -103,8 +103,8 @@ def run_slam(
         steps = int(round(recording.duration / p.dt))
     if correct_after_s is None:
         w = np.abs(recording.odom_omega)
-        omega = float(np.median(w[np.isfinite(w)])) if np.isfinite(w).any() else 0.0
-        omega = omega or 0.4  # the nominal speed for a robot that does not turn
+        w = w[np.isfinite(w)]
+        omega = (float(np.median(w)) if w.size else 0.0) or 0.4  # the nominal speed for a robot that does not turn
         correct_after_s = min(2 * np.pi / omega, recording.duration / 2)
     net = build_slam_network(p, visual=visual, seed=seed)
     for g in GROUPS if record_all else ("hd", "ol", "bi"):

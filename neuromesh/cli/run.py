@@ -97,7 +97,6 @@ def run(args: argparse.Namespace) -> int:
     from ..report import format_report, resource_report
     from ..runtime.launcher import Launcher, MeshError
     from ..trace.run import check_new_run_dir
-    from ..transport.zenoh_config import read_config
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s launcher %(levelname)s %(message)s")
     try:
@@ -116,18 +115,9 @@ def run(args: argparse.Namespace) -> int:
         if args.spawn is not None and not all(x.strip().isdecimal() for x in args.spawn.split(",") if x):
             raise ValueError(f"--spawn must list worker numbers separated by commas, got {args.spawn!r}")
         spawn = None if args.spawn is None else [int(x) for x in args.spawn.split(",") if x]
-        check_new_run_dir(args.out)  # before the reports below overwrite an earlier run's
-        if args.config is not None:
-            read_config(args.config)  # refused before the report, not once workers start
-        args.out.mkdir(parents=True, exist_ok=True)
-        rep = resource_report(net, mapping, placement)
-        (args.out / "report.json").write_text(json.dumps(rep, indent=1))
-        (args.out / "report.txt").write_text(format_report(rep) + "\n")
-        save_placement(args.out / "placement.json", placement)
-        print(format_report(rep), file=sys.stderr)
-        if args.dry_run:
-            return 0
-        launcher = Launcher(
+        # the launcher checks its config, host, spawn list and the run directory: before the reports below
+        # are written, which would overwrite an earlier run's (a dry run checks the directory alone)
+        launcher = None if args.dry_run else Launcher(
             net, args.steps, workers=args.workers, schedule=sched, placement=placement, batching=args.batching,
             limits=limits, out_dir=args.out, run_id=args.run_id, lease_ms=args.lease_ms, host=args.host,
             protocol=args.protocol, listen=args.listen, connect=tuple(args.connect), spawn=spawn, gossip=args.gossip,
@@ -135,6 +125,16 @@ def run(args: argparse.Namespace) -> int:
             on_ready=lambda info: print(f"run {info.run_id}: launcher on {info.launcher}, workers "
                                         f"{info.workers} (pids {info.pids})", file=sys.stderr, flush=True),
         )  # fmt: skip
+        if launcher is None:
+            check_new_run_dir(args.out)
+        args.out.mkdir(parents=True, exist_ok=True)
+        rep = resource_report(net, mapping, placement)
+        (args.out / "report.json").write_text(json.dumps(rep, indent=1))
+        (args.out / "report.txt").write_text(format_report(rep) + "\n")
+        save_placement(args.out / "placement.json", placement)
+        print(format_report(rep), file=sys.stderr)
+        if launcher is None:
+            return 0
     except (ValueError, OSError) as e:
         print(f"neuromesh run: {e}", file=sys.stderr)
         return 2
