@@ -38,15 +38,18 @@ def dither_levels(n: int) -> np.ndarray:
     return ((np.arange(n) * g) % n + 0.5) / n
 
 
+TICK_DELAY = 3  # as long as SLAM's other delays (dm.py), so the clock does not lengthen the delay ring
+
+
 def add_tick(net: Network, name: str, period: int) -> None:
     """A clock neuron ``name`` (neuron 0 of a small delay ring) that fires once every ``period`` steps.
 
-    The ring has as few neurons as the engine's maximum delay allows: neuron i fires neuron i+1 after
-    1 + d_i steps, the d_i summing to period - (ring size)."""
-    from neuromesh.network import MAX_DELAY
-
-    m = -(-period // (MAX_DELAY + 1))
-    m = max(m, 2)
+    Neuron i fires neuron i+1 after 1 + d_i steps, the d_i summing to period - (ring size), each at most
+    TICK_DELAY: a core batch keeps a delay ring of (longest delay + 1, rounded up to a power of two) slots
+    per compartment, so two neurons with delays 31 and 32 would make SLAM's ring 64 slots (5.7 MB, each
+    step's slot cold in the cache) instead of the 4 its other connections need (+5 % steps/s side by
+    side, docs/engine.md)."""
+    m = max(-(-period // (TICK_DELAY + 1)), 2)
     gaps = [period // m + (1 if i < period % m else 0) for i in range(m)]  # steps from neuron i to i+1
     net.input(f"{name}_start", 1)
     net.group(name, m, Compartment(vth=10, **MEMORYLESS))
