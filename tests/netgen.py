@@ -53,15 +53,15 @@ def _tree(rng: np.random.Generator) -> Neuron:
     return Neuron(comps, {"soma": Join(op, "a", "b" if two else None)})
 
 
-def random_network(seed: int, learning: bool = True) -> tuple[Network, SpikeSchedule, int]:
-    """(network, input schedule, steps) drawn from ``seed``."""
+def random_network(seed: int, learning: bool = True, neurons: int = 7) -> tuple[Network, SpikeSchedule, int]:
+    """(network, input schedule, steps) drawn from ``seed``; each group has 1 .. ``neurons`` - 1 neurons."""
     rng = np.random.default_rng(seed)
     net = Network(name=f"rand{seed}", seed=int(rng.integers(0, 2**31)))
     net.input("in", int(rng.integers(1, 6)))
     n_groups = int(rng.integers(1, 4))
     for gi in range(n_groups):
         proto = _tree(rng) if rng.random() < 0.5 else _cx(rng)
-        net.group(f"g{gi}", int(rng.integers(1, 7)), proto)
+        net.group(f"g{gi}", int(rng.integers(1, neurons)), proto)
     names = [g for g in net.groups]
     targets = []
     for g in names[1:]:

@@ -65,6 +65,7 @@ def run_slam(
     record_all: bool = False,
     trace_dir=None,
     on_step: Callable[[int], None] | None = None,
+    threads: int | None = None,
 ) -> SlamRun:
     """Simulate ``env`` (or take ``recording``, e.g. from a ROS bag; ``env`` is then optional and only
     used to score the map), run the network in this process, decode and score it.
@@ -76,7 +77,8 @@ def run_slam(
     ``workers`` > 1 splits the network over that many worker processes on a loopback zenoh mesh; the
     gateway then encodes the whole (recorded) input first and ships it with the job, or, with
     ``gateway_process``, runs in one more process of its own that publishes the spikes step by step
-    (paced by the wall clock with ``realtime``).
+    (paced by the wall clock with ``realtime``). ``threads``: in one process, how many threads step the
+    network (run_local; the spikes do not depend on it).
     """
     environment = None if env is None else load_environment(env)
     if live is not None:
@@ -133,6 +135,7 @@ def run_slam(
                                    out_dir=trace_dir)  # fmt: skip
     else:
         kw = {"trace_dir": trace_dir} if trace_dir is not None else {}
+        kw["threads"] = threads
         result = run_local(net, steps, source=lambda m: GatewaySource(m, net.n_gids, gateway, realtime=spec.realtime),
                            on_step=on_step, **kw)  # fmt: skip
     wall = time.perf_counter() - t_wall

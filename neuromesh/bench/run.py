@@ -11,6 +11,7 @@ import resource
 import time
 
 import numpy as np
+from numba import get_num_threads
 
 from ..mapping import CoreLimits
 from ..runtime.local import run_local
@@ -23,7 +24,7 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def entry(name: str, mode: str, r, steps: int, batching: str, workers: int, processes: int) -> dict:
+def entry(name: str, mode: str, r, steps: int, batching: str, workers: int, processes: int, threads: int = 1) -> dict:
     """The fields every workload entry of the bench JSON has, from one run's result."""
     syn_events = int(r.counters[:, 1].sum())
     return {
@@ -32,6 +33,7 @@ def entry(name: str, mode: str, r, steps: int, batching: str, workers: int, proc
         "batching": batching,
         "workers": workers,
         "processes": processes,
+        "threads": threads,
         "cores": r.mapping.n_cores,
         "actors": r.plan.n_actors,
         "compartments": WORKLOADS[name].n,
@@ -47,10 +49,11 @@ def entry(name: str, mode: str, r, steps: int, batching: str, workers: int, proc
 
 
 def bench_local(name: str, steps: int | None = None, batching: str = "worker", max_cx: int | None = None,
-                workers: int = 1, baseline: bool = True) -> dict:  # fmt: skip
+                workers: int = 1, baseline: bool = True, threads: int | None = None) -> dict:  # fmt: skip
     """One workload through the in-process actor mesh. ``workers`` > 1 splits the cores into that
-    many in-process groups (one actor each under ``batching="worker"``). With ``baseline`` the plain
-    numpy loop (numpy_ref.py) runs the same workload right after, so the two speeds are comparable."""
+    many in-process groups (one actor each under ``batching="worker"``); ``threads``: each batch's parts
+    that step at once (default numba's thread count). With ``baseline`` the plain numpy loop
+    (numpy_ref.py) runs the same workload right after, so the two speeds are comparable."""
     t0 = time.perf_counter()
     net, sched, steps = build(name, steps)
     build_s = time.perf_counter() - t0
@@ -58,8 +61,10 @@ def bench_local(name: str, steps: int | None = None, batching: str = "worker", m
     warm = run_local(net, 2, schedule=sched, limits=limits, batching=batching)  # compile / load the kernels
     n_cores = warm.mapping.n_cores
     worker_of_core = [min(workers - 1, c * workers // n_cores) for c in range(n_cores)]
-    r = run_local(net, steps, schedule=sched, limits=limits, batching=batching, worker_of_core=worker_of_core)
-    out = entry(name, "local", r, steps, batching, workers, 1) | {
+    threads = get_num_threads() if threads is None else threads
+    r = run_local(net, steps, schedule=sched, limits=limits, batching=batching, worker_of_core=worker_of_core,
+                  threads=threads)  # fmt: skip
+    out = entry(name, "local", r, steps, batching, workers, 1, threads) | {
         "build_s": round(build_s, 4),
         "peak_rss_mb": round(peak_rss_mb(), 1),
     }

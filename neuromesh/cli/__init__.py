@@ -35,6 +35,17 @@ def build_parser() -> argparse.ArgumentParser:
 POSITIVE = "positive"  # a RANGES bound: a finite number > 0 (durations, timeouts)
 
 
+def counts(text: str) -> list[int]:
+    """An option's comma-separated list of positive integers (argparse type), e.g. ``--workers 1,2,4``."""
+    try:
+        values = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        values = []
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(f"expected positive integers separated by commas, got {text!r}")
+    return values
+
+
 def out_of_range(args: argparse.Namespace, ranges: dict[str, int | str]) -> str | None:
     """The first numeric option outside its range, worded for the user; None when all are in range.
 

@@ -7,6 +7,7 @@ Examples:
     neuromesh bench --workload B1 --batching core --json b1_core.json
     neuromesh bench --workload B1 --trace --json b1_trace.json  # + recording overhead (spike probes, files)
     neuromesh bench --workload B1 --steps 20000 --workers 1,2,4 --json b1_mesh.json   # worker processes
+    neuromesh bench --workload B1 --steps 20000 --threads 1,2 --json b1_threads.json  # one process, 1 and 2 threads
 
 Output: {"workloads": [{"name", "workers", "cores", "steps", "steps_per_s", "syn_events_per_s",
 "peak_rss_mb", "bytes_per_synapse", "numpy_ref": {"steps_per_s", "syn_events_per_s", "spikes", "syn_events"},
@@ -19,6 +20,8 @@ workloads run on that many worker processes over zenoh (neuromesh/bench/mesh.py)
 loop of peers.md (neuromesh/bench/numpy_ref.py) on the same workload, run right after the engine: the
 targets are quoted against it, and the VM's speed drifts too much for a figure from another hour.
 Its spikes and synaptic events equal the engine's (same network, same input); --no-baseline skips it.
+In one process each entry says its "threads": how many parts of a batch may step at once (default
+numba's thread count; --threads lists several, measured one after the other, the numpy loop once).
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from pathlib import Path
 
 from ..bench.run import bench_local, bench_trace_overhead
 from ..bench.workloads import WORKLOADS
+from . import counts
 
 RANGES = {"steps": 1, "max_cx": 1, "repeats": 1}
 
@@ -44,7 +48,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batching", choices=["worker", "core"], default="worker",
                         help="one actor per worker (default) or one actor per core")  # fmt: skip
     parser.add_argument("--max-cx", type=int, default=None, help="compartments per core (default 1000 for B1)")
-    parser.add_argument("--workers", default=None, metavar="N[,N...]",
+    parser.add_argument("--threads", default=None, metavar="N[,N...]", type=counts,
+                        help="in one process: threads per batch (default numba's thread count)")  # fmt: skip
+    parser.add_argument("--workers", default=None, metavar="N[,N...]", type=counts,
                         help="worker processes over zenoh, e.g. 1,2,4 (each with its barrier floor)")  # fmt: skip
     parser.add_argument("--repeats", type=int, default=1, help="with --workers: runs per figure, best kept")
     parser.add_argument("--no-baseline", action="store_true", help="skip the plain numpy loop run beside the engine")
@@ -58,16 +64,18 @@ def run(args: argparse.Namespace) -> int:
     if args.workers:
         return _run_processes(args, names)
     for name in names:
-        print(f"bench {name} ...", file=sys.stderr, flush=True)
-        r = bench_local(name, args.steps, args.batching, args.max_cx, baseline=not args.no_baseline)
-        print(f"  {r['steps_per_s']:.0f} steps/s, {r['syn_events_per_s']:.3g} syn events/s, {r['cores']} cores",
-              file=sys.stderr)  # fmt: skip
-        if "numpy_ref" in r:
-            ref = r["numpy_ref"]
-            same = "same" if (ref["spikes"], ref["syn_events"]) == (r["spikes"], r["syn_events"]) else "DIFFERENT"
-            print(f"  numpy loop: {ref['steps_per_s']:.0f} steps/s, {ref['syn_events_per_s']:.3g} syn events/s "
-                  f"(engine {r['vs_numpy_ref']:.2f}x; {same} spikes and events)", file=sys.stderr)  # fmt: skip
-        results.append(r)
+        for i, threads in enumerate(args.threads or [None]):
+            print(f"bench {name} ...", file=sys.stderr, flush=True)
+            r = bench_local(name, args.steps, args.batching, args.max_cx, baseline=not args.no_baseline and i == 0,
+                            threads=threads)  # fmt: skip
+            print(f"  {r['steps_per_s']:.0f} steps/s, {r['syn_events_per_s']:.3g} syn events/s, {r['cores']} cores, "
+                  f"{r['threads']} threads", file=sys.stderr)  # fmt: skip
+            if "numpy_ref" in r:
+                ref = r["numpy_ref"]
+                same = "same" if (ref["spikes"], ref["syn_events"]) == (r["spikes"], r["syn_events"]) else "DIFFERENT"
+                print(f"  numpy loop: {ref['steps_per_s']:.0f} steps/s, {ref['syn_events_per_s']:.3g} syn events/s "
+                      f"(engine {r['vs_numpy_ref']:.2f}x; {same} spikes and events)", file=sys.stderr)  # fmt: skip
+            results.append(r)
     doc = {"workloads": results}
     if args.trace:
         doc["trace_overhead"] = []
@@ -87,10 +95,9 @@ def run(args: argparse.Namespace) -> int:
 def _run_processes(args: argparse.Namespace, names: list[str]) -> int:
     from ..bench.mesh import bench_processes
 
-    counts = [int(x) for x in args.workers.split(",") if x]
     results = []
     for name in names:
-        for n in counts:
+        for n in args.workers:
             print(f"bench {name} on {n} worker processes ...", file=sys.stderr, flush=True)
             try:
                 r = bench_processes(name, args.steps, n, args.batching, args.max_cx, args.repeats)

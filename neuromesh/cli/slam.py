@@ -23,7 +23,7 @@ from pathlib import Path
 
 from . import POSITIVE
 
-RANGES = {"seed": 0, "duration": POSITIVE, "workers": 1}
+RANGES = {"seed": 0, "duration": POSITIVE, "workers": 1, "threads": 1}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -37,6 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-visual", action="store_true", help="odometry only: no visual correction")
     parser.add_argument("--workers", type=int, default=1,
                         help="worker processes on a loopback zenoh mesh (default 1: this process)")  # fmt: skip
+    parser.add_argument("--threads", type=int, default=None,
+                        help="in one process: threads stepping the network (default: numba's thread count, i.e. "
+                             "this machine's cores; same results whatever the count)")  # fmt: skip
     parser.add_argument("--gateway-process", action="store_true",
                         help="run the sensor gateway in a process of its own, publishing into the mesh")  # fmt: skip
     parser.add_argument("--realtime", action="store_true",
@@ -116,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
     progress = Progress(steps_hint, enabled=not args.quiet)
     run_ = run_slam(env, args.seed, duration, visual=not args.no_visual, record_all=True, recording=recording,
                     trace_dir=args.out if args.trace else None, on_step=progress, workers=args.workers,
-                    gateway_process=args.gateway_process, realtime=args.realtime)  # fmt: skip
+                    gateway_process=args.gateway_process, realtime=args.realtime, threads=args.threads)  # fmt: skip
     progress.done()
     (args.out / "metrics.json").write_text(json.dumps(run_.metrics, indent=2))
     paths = write_all(run_, args.out)

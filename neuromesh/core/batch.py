@@ -11,6 +11,9 @@ I/O, no event loop. Packets are validated before anything is touched.
 
 Synapses are stored grouped by presynaptic source (kernel.LAST_OF_AXON says how), so a spike's synapses
 in the batch are one contiguous range whatever the number of cores they reach.
+
+A big batch is cut into parts that step at once on numba's threads (set_parts): each a run of bitmap
+words that no dendritic tree crosses, so no two parts touch the same word, compartment or counter row.
 """
 
 from __future__ import annotations
@@ -29,6 +32,9 @@ from . import kernel as K
 from .outbox import Outbox
 
 _EMPTY = np.zeros(0, np.int64)
+# compartments a part needs to be worth a thread: a parallel region costs a few us a step (2.3 us empty on
+# this VM), and 2048 of SLAM's compartments (~2.6 active updates per 10, ~30 ns each) are ~15 us of work
+MIN_PART_CX = 2048
 
 
 def _zeros(*dims_dtype):
@@ -49,9 +55,10 @@ _NO_LEARNING = (
 
 
 class CoreBatch:
-    def __init__(self, flat: Flat, mapping: Mapping, cores: Sequence[int], keep_ids: bool = True):
+    def __init__(self, flat: Flat, mapping: Mapping, cores: Sequence[int], keep_ids: bool = True, threads: int = 1):
         """``keep_ids``: keep each synapse's global id and mantissa (6 bytes a synapse), which weight probes
-        need (learning keeps the mantissas anyway)."""
+        need (learning keeps the mantissas anyway). ``threads``: how many parts the step may run at once
+        (set_parts)."""
         cores = sorted(int(c) for c in cores)
         bad = [c for c in cores if not 0 <= c < mapping.n_cores]
         if bad or not cores:
@@ -117,8 +124,11 @@ class CoreBatch:
         self.syn_ids = syn.astype(id_dtype) if keep_ids else np.zeros(0, id_dtype)  # global ids, kernel order
         sources, src = np.unique(pre, return_inverse=True)  # gids of the presynaptic sources, batch id
         src = src.ravel()
-        self.src_ptr = np.zeros(len(sources) + 1, np.int32 if len(syn) < 2**31 else np.int64)
-        np.cumsum(np.bincount(src, minlength=len(sources)), out=self.src_ptr[1:])
+        src_ptr = np.zeros(len(sources) + 1, np.int32 if len(syn) < 2**31 else np.int64)
+        np.cumsum(np.bincount(src, minlength=len(sources)), out=src_ptr[1:])
+        # each source's synapse range, [part_ptr[c, 0], part_ptr[c, -1]); the columns between split it where
+        # the batch is cut into parts (set_parts)
+        self.part_ptr = np.stack([src_ptr[:-1], src_ptr[1:]], 1)
         inputs = np.nonzero(flat.is_input[sources])[0]  # the sources a fused input unit may feed (bind_source)
         self._input_sources = (sources[inputs], inputs)
         first = np.ones(len(syn), bool)
@@ -203,13 +213,57 @@ class CoreBatch:
         self.n_spk = 0
         self.counters = np.zeros((len(cores), K.N_COUNTERS), np.int64)
         self._learning = _LearningState(flat, self, syn, src) if flat.learning and len(syn) else None
-        # step()'s arguments after (t, seed, axons, n_axons), in kernel.step's order (run_block indexes it)
+        # where the batch may be cut into parts: word boundaries that no dendritic tree crosses
+        cross = np.zeros(n + 2, np.int64)
+        np.add.at(cross, child + 1, 1)  # a child i and its parent j > i: boundaries i+1 .. j are crossed
+        np.add.at(cross, self.parent[child] + 1, -1)
+        words = np.arange(1, (n + 63) // 64)
+        self._cuts = words[np.cumsum(cross)[64 * words] == 0]
+        self.set_parts(threads)
+
+    # ------------------------------------------------------------------ parts run at once
+    def set_parts(self, threads: int) -> None:
+        """Cut the batch into up to ``threads`` parts of about equal numbers of compartments, at word
+        boundaries that no tree crosses, each of at least MIN_PART_CX compartments; kernel.step runs the
+        parts on numba's threads. Any cut gives the same results.
+
+        Cutting by the work each core had done (active updates and synaptic events) instead was slower:
+        B1 on 2 threads ran 19-22k steps/s re-cut so, 25.4k on the equal cut (1 thread: 12-18k)."""
+        n = len(self.gids)
+        k = max(1, min(int(threads), n // MIN_PART_CX, len(self._cuts) + 1))
+        lo = [0]
+        for j in range(1, k):
+            c = int(self._cuts[np.argmin(np.abs(64 * self._cuts - n * j / k))]) * 64
+            if c > lo[-1]:
+                lo.append(c)
+        self._apply_cut(np.array(lo + [n], np.int64))
+
+    def _apply_cut(self, part_lo: np.ndarray) -> None:
+        self.part_lo = part_lo
+        self.n_parts = len(part_lo) - 1
+        # where each source's synapses (sorted by target) reach each part's first compartment
+        first, end = self.part_ptr[:, 0], self.part_ptr[:, -1]
+        n_src = len(first)
+        post = self.s_post & K.POST
+        owner = np.repeat(np.arange(n_src), end - first)
+        self.part_ptr = np.empty((n_src, self.n_parts + 1), first.dtype)
+        self.part_ptr[:, 0] = first
+        self.part_ptr[:, -1] = end
+        for j in range(1, self.n_parts):
+            self.part_ptr[:, j] = first + np.bincount(owner[post < part_lo[j]], minlength=n_src)
+        self._part_cnt = np.zeros((self.n_parts, len(self.cores), K.N_COUNTERS), np.int64)
+        self._part_n = np.zeros(self.n_parts, np.int64)
+        self._syn_ev = np.zeros((self.n_parts, len(self.cores)), np.int64)
+        self._pack()
+
+    def _pack(self) -> None:
+        """step()'s arguments after (t, seed, axons, n_axons), in kernel.step's order (run_block indexes it)."""
         self._step_args = (
-            self.loop_src, self.loop_n, self._starts, self.ax_start, self.src_ptr, self.s_post, self.s_wact,
+            self.loop_src, self.loop_n, self._starts, self.ax_start, self.part_ptr, self.s_post, self.s_wact,
             self.s_delay, self.cfg, self.prm, self.gids, self.live, self.parent, self.core_ptr, self.u, self.v,
             self.ref, self.Q, self.val, self.spk, self.spk_buf, self.fired_t, self.counters, self.cx_core,
             self.soma_src, self.out_ptr, self.out_slot, self.out_axon, self.slot_ptr, self.out_buf, self.route_cost,
-            self.visit, self.qmask, self.pokem, np.zeros(len(cores), np.int64),
+            self.visit, self.qmask, self.pokem, self._syn_ev, self.part_lo, self._part_cnt, self._part_n,
         )  # fmt: skip
 
     # ------------------------------------------------------------------ blocks of steps
@@ -226,7 +280,7 @@ class CoreBatch:
             found = gids[k] == source_gids
             self._port_src[found] = ids[k[found]]
         self.loop_src = np.zeros(len(self.loop_src) + len(source_gids), np.int64)  # own somas + the ports
-        self._step_args = (self.loop_src,) + self._step_args[1:]
+        self._pack()
         self._ext = np.zeros(len(self.loop_src), np.int64)
         L = self._learning
         self._block_learning = (L.lt_args, L.le_args, L.epoch, L.due) if L else _NO_LEARNING
@@ -245,7 +299,7 @@ class CoreBatch:
     def synapse_bytes(self) -> int:
         """Bytes of every array that grows with synapses, axons, sources or routes (not with compartments)."""
         return sum(a.nbytes for a in (self.s_post, self.s_w, self.s_wact, self.s_delay, self.s_tag, self.syn_ids,
-                                      self.ax_start, self._ax_src, self.src_ptr, *self._input_sources,
+                                      self.ax_start, self._ax_src, self.part_ptr, *self._input_sources,
                                       self.out_slot, self.out_axon, self.out_buf))  # fmt: skip
 
     # ------------------------------------------------------------------ the step
@@ -295,7 +349,7 @@ class CoreBatch:
             delivered = np.concatenate([self._ax_src[axons], self.loop_src[: self.loop_n[0]]])
         if len(axons) > len(self._starts):
             self._starts = np.zeros(2 * len(axons), np.int64)
-            self._step_args = self._step_args[:2] + (self._starts,) + self._step_args[3:]
+            self._pack()
         self.n_spk = K.step(t, self.seed, axons, len(axons), *self._step_args)
         if self._learning is not None:
             self._learning.step(t, delivered)
@@ -346,8 +400,8 @@ class _LearningState:
         # which x slots each batch source feeds
         pairs = np.unique(np.stack([src[j], self.ls_x], 1), axis=0)
         self.srcx = pairs[:, 1].copy()
-        self.srcx_ptr = np.zeros(len(b.src_ptr), np.int64)
-        np.cumsum(np.bincount(pairs[:, 0], minlength=len(b.src_ptr) - 1), out=self.srcx_ptr[1:])
+        self.srcx_ptr = np.zeros(len(b.part_ptr) + 1, np.int64)
+        np.cumsum(np.bincount(pairs[:, 0], minlength=len(b.part_ptr)), out=self.srcx_ptr[1:])
         n_x, n_y = len(ux), len(uy)
         self.xs = np.zeros((n_x, 2), np.int64)
         self.ys = np.zeros((n_y, 3), np.int64)

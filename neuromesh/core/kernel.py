@@ -19,7 +19,7 @@ Step order inside one step t (loihi-model.md §8.5):
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 from numba.cpython.unsafe.numbers import trailing_zeros
 
 from ..flat import P
@@ -73,50 +73,50 @@ def _bit(i):
 
 # A batch stores its synapses grouped by presynaptic source (a soma of the batch, an input neuron, a soma
 # elsewhere), each source's synapses sorted by target. So the synapses one spike reaches in this batch are
-# one contiguous range (``src_ptr``), and a core's input axon (source, core) is a sub-range of it, found
-# from its first synapse (``ax_start``) and ended by the LAST_OF_AXON bit of its last synapse's target.
+# one contiguous range (``part_ptr[c, 0]`` .. ``part_ptr[c, -1]``), and a core's input axon (source, core)
+# is a sub-range of it, found from its first synapse (``ax_start``) and ended by the LAST_OF_AXON bit of its
+# last synapse's target.
 LAST_OF_AXON = np.int32(-(2**31))  # the sign bit of s_post
 POST = np.int32(2**31 - 1)
 
 
 @njit(cache=True, inline="always")
-def _deliver(t, axons, n_axons, starts, srcs, n_srcs, ax_start, src_ptr, s_post, s_wact, s_delay, Q, qmask, cnt,
-             cx_core, syn_ev):  # fmt: skip
-    """Add the events of step t-1 into the delay ring and mark their targets in the slot's bitmap:
-    ``axons`` (input axons named by packets from other actors) and ``srcs`` (sources whose every synapse
-    here is reached: the batch's own somas, a fused input source). Delivery is order-free (integer sums,
-    and a slot's first event marks it whatever the order), so many axons are sorted by their first
-    synapse: in arrival order each one is a cache miss into the synapse arrays, sorted they are read
-    front to back. One loop serves both kinds: a per-event helper taking the arrays cost 5x (reference
-    counts on every call). Events are counted per core in ``syn_ev`` first: one short row stays in L1,
-    the counter table's column would not (measured on B2: 26 -> 15 ms for 2.4M events)."""
+def _deliver(t, lo, hi, part, starts, n_axons, srcs, n_srcs, part_ptr, s_post, s_wact, s_delay, Q, qmask, cx_core,
+             core_ptr, syn_ev):  # fmt: skip
+    """Add the events of step t-1 whose targets are in [lo, hi) (the batch's part ``part``) into the delay
+    ring and mark their targets in the slot's bitmap: input axons (their first synapses in ``starts``, from
+    packets of other actors) and ``srcs`` (sources whose every synapse here is reached: the batch's own
+    somas, a fused input source; ``part_ptr[c, part]`` .. ``part_ptr[c, part + 1]`` are the synapses of
+    source c in this part). Delivery is order-free (integer sums, and a slot's first event marks it whatever
+    the order). One loop serves both kinds: a per-event helper taking the arrays cost 5x (reference counts
+    on every call). Events are counted per core in ``syn_ev`` first: one short row stays in L1, the counter
+    table's column would not (measured on B2: 26 -> 15 ms for 2.4M events)."""
     ring = Q.shape[0] - 1  # the ring's length is a power of two
-    for i in range(n_axons):
-        starts[i] = ax_start[axons[i]]
-    if n_axons >= SORT_MIN:
-        sort_keys(starts, n_axons, s_post.shape[0])
     for i in range(n_axons + n_srcs):
-        whole = i >= n_axons  # a source's whole range, or an axon's sub-range up to LAST_OF_AXON
+        whole = i >= n_axons  # a source's part, or an axon up to LAST_OF_AXON (one core's targets, ascending)
         if whole:
             c = srcs[i - n_axons]
-            s, end = src_ptr[c], src_ptr[c + 1]
+            s, end = part_ptr[c, part], part_ptr[c, part + 1]
         else:
             s, end = starts[i], s_post.shape[0]
+            k = cx_core[s_post[s] & POST]
+            if core_ptr[k + 1] <= lo or core_ptr[k] >= hi:
+                continue
         while s < end:
             x = s_post[s]
             p = x & POST
-            slot = (t + s_delay[s]) & ring
-            q = Q[slot, p]
-            Q[slot, p] = q + s_wact[s]
-            if q == 0:  # the first event since the slot was cleared (any non-zero sum passed through here)
-                qmask[slot, p >> 6] |= _bit(p)
-            syn_ev[cx_core[p]] += 1
             s += 1
+            if not whole and p >= hi:
+                break
+            if whole or p >= lo:
+                slot = (t + s_delay[s - 1]) & ring
+                q = Q[slot, p]
+                Q[slot, p] = q + s_wact[s - 1]
+                if q == 0:  # the first event since the slot was cleared (any non-zero sum passed through here)
+                    qmask[slot, p >> 6] |= _bit(p)
+                syn_ev[cx_core[p]] += 1
             if x < 0 and not whole:
                 break
-    for k in range(syn_ev.shape[0]):
-        cnt[k, CNT_SYN_EVENTS] += syn_ev[k]
-        syn_ev[k] = 0
 
 
 SORT_MIN = 1 << 16  # input axons per step from which they are sorted before delivery
@@ -224,33 +224,26 @@ def _general(ui, vi, ri, q, op, has_a, has_b, va, vb, sa, sb, noise, nt, du, dv,
 LIVE_NO, LIVE_YES, LIVE_ALWAYS = 0, 1, 2
 
 
-@njit(cache=True)
-def step(
-    t, seed, axons, n_axons, loop_src, loop_n, starts, ax_start, src_ptr, s_post, s_wact, s_delay, cfg, prm, gid,
-    live, parent, core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, soma_src, out_ptr, out_slot,
-    out_axon, slot_ptr, out_buf, route_cost, visit, qmask, pokem, syn_ev,
-):  # fmt: skip
-    """One step of a batch: deliver, update in index order (children before parents), route. Returns the
-    number of somas fired (local indices in spk_buf). The fired somas with synapses in this batch are left
-    in loop_src as sources (loop_n[0] of them) for the next step's delivery; their routes to other actors'
-    cores are grouped per destination slot in out_buf.
-
-    Event-driven: a compartment is updated only when it holds state (``live``, one byte each; noisy or
-    biased ones may change every step: LIVE_ALWAYS), has input this step, was poked by a child, or must
-    clear what it pushed last step. Bitmaps (64 compartments a word) say which: ``visit`` (kept from the
-    last step), ``qmask`` (per delay slot, set on delivery) and ``pokem`` (set by children, whose parents
-    always come later in index order). The scan walks their set bits in index order, so the
-    compartments at rest cost nothing, not even a branch; each counts as an inactive update.
-    """
-    _deliver(t, axons, n_axons, starts, loop_src, loop_n[0], ax_start, src_ptr, s_post, s_wact, s_delay, Q, qmask,
-             cnt, cx_core, syn_ev)  # fmt: skip
+@njit(cache=True, inline="always")
+def _part(t, seed, part, lo, hi, starts, n_axons, srcs, n_srcs, syn, cfg, prm, gid, live, parent, core_ptr, u, v, ref,
+          Q, val, spk, spk_buf, fired_t, cnt, cx_core, bits, syn_ev):  # fmt: skip
+    """Deliver and update the compartments [lo, hi) of a batch, a whole number of bitmap words that no
+    dendritic tree crosses, so parts touch disjoint words and can run at once. Their fired somas go to
+    spk_buf[lo:] (returns how many); ``cnt`` and ``syn_ev`` are the part's own counter rows. ``syn`` is
+    (part_ptr, s_post, s_wact, s_delay) and ``bits`` (visit, qmask, pokem): under 30 arguments, or CPython
+    passes them as *args, which numba cannot inline."""
+    part_ptr, s_post, s_wact, s_delay = syn
+    visit, qmask, pokem = bits
+    _deliver(t, lo, hi, part, starts, n_axons, srcs, n_srcs, part_ptr, s_post, s_wact, s_delay, Q, qmask, cx_core,
+             core_ptr, syn_ev)  # fmt: skip
+    for k in range(syn_ev.shape[0]):
+        cnt[k, CNT_SYN_EVENTS] += syn_ev[k]
+        syn_ev[k] = 0
     sl = t & (Q.shape[0] - 1)
     qrow = Q[sl]
     qm = qmask[sl]
-    for k in range(core_ptr.shape[0] - 1):
-        cnt[k, CNT_INACTIVE] += core_ptr[k + 1] - core_ptr[k]
     n_spk = 0
-    for wi in range(visit.shape[0]):
+    for wi in range(lo >> 6, (hi + 63) >> 6):
         poked = pokem[wi]  # this word's pokes: from earlier words, then from its own children below
         fed = qm[wi]  # who has input: a non-zero slot always has its bit (set by its first event)
         m = visit[wi] | fed | poked
@@ -350,11 +343,82 @@ def step(
             cnt[k, CNT_ACTIVE] += 1
             cnt[k, CNT_INACTIVE] -= 1
             if f == 1:
-                spk_buf[n_spk] = i
+                spk_buf[lo + n_spk] = i
                 fired_t[i] = t
                 n_spk += 1
                 cnt[k, CNT_SPIKES] += 1
         visit[wi] = keep
+    return n_spk
+
+
+@njit(cache=True)
+def _part_call(t, seed, part, lo, hi, starts, n_axons, srcs, n_srcs, syn, cfg, prm, gid, live, parent, core_ptr, u, v,
+               ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, bits, syn_ev):  # fmt: skip
+    """_part, not inlined: numba cannot inline into a prange body. step inlines it where one part runs
+    alone (a call passing ~30 arrays would cost B3, ~2 us a step, a third of its speed)."""
+    return _part(t, seed, part, lo, hi, starts, n_axons, srcs, n_srcs, syn, cfg, prm, gid, live, parent, core_ptr, u,
+                 v, ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, bits, syn_ev)  # fmt: skip
+
+
+@njit(cache=True, parallel=True)
+def _parts(t, seed, part_lo, starts, n_axons, srcs, n_srcs, syn, cfg, prm, gid, live, parent, core_ptr, u, v, ref, Q,
+           val, spk, spk_buf, fired_t, part_cnt, cx_core, bits, syn_ev, part_n):  # fmt: skip
+    """The parts of a step at once, one per thread (numba's pool)."""
+    for j in prange(part_lo.shape[0] - 1):
+        part_n[j] = _part_call(t, seed, j, part_lo[j], part_lo[j + 1], starts, n_axons, srcs, n_srcs, syn, cfg, prm,
+                               gid, live, parent, core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, part_cnt[j],
+                               cx_core, bits, syn_ev[j])  # fmt: skip
+
+
+@njit(cache=True)
+def step(
+    t, seed, axons, n_axons, loop_src, loop_n, starts, ax_start, part_ptr, s_post, s_wact, s_delay, cfg, prm, gid,
+    live, parent, core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, soma_src, out_ptr, out_slot,
+    out_axon, slot_ptr, out_buf, route_cost, visit, qmask, pokem, syn_ev, part_lo, part_cnt, part_n,
+):  # fmt: skip
+    """One step of a batch: deliver, update in index order (children before parents), route. Returns the
+    number of somas fired (local indices in spk_buf). The fired somas with synapses in this batch are left
+    in loop_src as sources (loop_n[0] of them) for the next step's delivery; their routes to other actors'
+    cores are grouped per destination slot in out_buf.
+
+    Event-driven: a compartment is updated only when it holds state (``live``, one byte each; noisy or
+    biased ones may change every step: LIVE_ALWAYS), has input this step, was poked by a child, or must
+    clear what it pushed last step. Bitmaps (64 compartments a word) say which: ``visit`` (kept from the
+    last step), ``qmask`` (per delay slot, set on delivery) and ``pokem`` (set by children, whose parents
+    always come later in index order). The scan walks their set bits in index order, so the
+    compartments at rest cost nothing, not even a branch; each counts as an inactive update.
+
+    The batch is cut into parts (``part_lo``: their first compartments, then n), each a thread's when there
+    are several (CoreBatch.set_parts); every part counts into its own ``part_cnt`` table, added to ``cnt``
+    afterwards, and the spikes are gathered part by part, so the outcome is the same for any cut.
+    """
+    for i in range(n_axons):
+        starts[i] = ax_start[axons[i]]
+    if n_axons >= SORT_MIN:  # in arrival order each axon is a cache miss into the synapse arrays
+        sort_keys(starts, n_axons, s_post.shape[0])
+    for k in range(core_ptr.shape[0] - 1):
+        cnt[k, CNT_INACTIVE] += core_ptr[k + 1] - core_ptr[k]
+    n_parts = part_lo.shape[0] - 1
+    n_src = loop_n[0]
+    syn = (part_ptr, s_post, s_wact, s_delay)
+    bits = (visit, qmask, pokem)
+    if n_parts == 1:  # one part counts into the batch's table and leaves its spikes where they belong
+        n_spk = _part(t, seed, 0, part_lo[0], part_lo[1], starts, n_axons, loop_src, n_src, syn, cfg, prm, gid, live,
+                      parent, core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, bits,
+                      syn_ev[0])  # fmt: skip
+    else:
+        _parts(t, seed, part_lo, starts, n_axons, loop_src, n_src, syn, cfg, prm, gid, live, parent, core_ptr, u, v,
+               ref, Q, val, spk, spk_buf, fired_t, part_cnt, cx_core, bits, syn_ev, part_n)  # fmt: skip
+        n_spk = 0
+        for j in range(n_parts):  # in index order, as one part would have left them
+            base = part_lo[j]
+            for m in range(part_n[j]):
+                spk_buf[n_spk] = spk_buf[base + m]
+                n_spk += 1
+            for k in range(cnt.shape[0]):
+                for c in range(N_COUNTERS):
+                    cnt[k, c] += part_cnt[j, k, c]
+                    part_cnt[j, k, c] = 0
     for j in range(n_spk):  # what the fired somas' messages cost on the mesh (route_cost: per soma)
         i = spk_buf[j]
         k = cx_core[i]

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numba import get_num_threads
 
 from ..core.batch import CoreBatch
 from ..core.kernel import N_COUNTERS
@@ -71,6 +72,7 @@ def run_local(
     trace_dir: str | Path | None = None,
     trace: TraceOptions | None = None,
     tap: TapPublisher | None = None,
+    threads: int | None = None,
 ) -> RunResult:
     """Map ``net``, run ``steps`` steps in this process, return the probes' data and the core counters.
 
@@ -78,6 +80,8 @@ def run_local(
     one actor. Input comes from ``schedule`` or from ``source(mapping)`` (e.g. the sensor gateway).
     ``trace_dir`` writes a run directory (manifest, one trace file per worker; ``trace`` sets how, see
     docs/trace-format.md); ``tap`` publishes each step's spikes on zenoh while someone subscribes.
+    ``threads``: how many parts of a batch may step at once (CoreBatch.set_parts); default numba's thread
+    count, i.e. this machine's cores unless NUMBA_NUM_THREADS says otherwise.
     """
     if not isinstance(steps, int) or steps < 0:
         raise ValueError(f"steps must be a non-negative integer, got {steps!r}")
@@ -92,8 +96,9 @@ def run_local(
     error = None
     t0 = time.perf_counter()
     try:
+        threads = get_num_threads() if threads is None else threads
         built = build_actors(net, flat, mapping, plan, transport, steps, schedule=schedule, source=source,
-                             trace=run_trace, tap=tap)  # fmt: skip
+                             trace=run_trace, tap=tap, threads=threads)  # fmt: skip
         actors, recorders, batches = built.actors, built.recorders, built.batches
         transport.inboxes = {a.id: a.inbox for a in actors}
         if on_step is not None and batches:
@@ -155,6 +160,7 @@ def build_actors(
     unit_factory: Callable[[int], Unit] | None = None,
     trace: RunTrace | WorkerTrace | None = None,
     tap: TapPublisher | None = None,
+    threads: int = 1,
 ) -> Actors:
     """Build the units, recorders and actors of ``actor_ids`` (default: all) wired to ``transport``.
 
@@ -162,7 +168,8 @@ def build_actors(
     step exactly the same units. ``unit_factory(actor)`` replaces every unit (the barrier-floor bench
     uses units that never spike). The caller registers the actors' inboxes with its transport.
     ``trace.sink(actor)`` is where an actor's recorder writes (and ``trace.options`` how); ``tap``
-    gives each actor a live-tap port. Recorders are finished (and ``tap`` closed) by the caller."""
+    gives each actor a live-tap port. Recorders are finished (and ``tap`` closed) by the caller. ``threads``:
+    each batch's parts that may step at once (a mesh worker keeps 1: its machine's cores step the others)."""
     actors, recorders, batches = [], [], {}
     for a in range(plan.n_actors) if actor_ids is None else actor_ids:
         if unit_factory is not None:
@@ -175,7 +182,7 @@ def build_actors(
                 unit = ScheduleSource(mapping, flat.n, gids)
         else:
             keep_ids = bool(flat.learning) or any(p.var == "w" for p in net.probes)
-            unit = batches[a] = CoreBatch(flat, mapping, plan.actor_cores[a], keep_ids=keep_ids)
+            unit = batches[a] = CoreBatch(flat, mapping, plan.actor_cores[a], keep_ids=keep_ids, threads=threads)
         actor = Actor(a, unit, plan.first_step(a), plan.neighbours[a], plan.actor_of_core, transport)
         opts = TraceOptions(counter_every=0) if trace is None else trace.options
         rec = BatchRecorder(net, unit, net.probes, actor=a, link=actor, sink=None if trace is None else trace.sink(a),

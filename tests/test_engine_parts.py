@@ -1,0 +1,107 @@
+"""A batch cut into parts that step at once (CoreBatch.set_parts; kernel.step runs them on numba's
+threads) against the reference simulator, bit for bit, whatever the cut: here the batches are re-cut at
+random before every step and every (shortened) fused block."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from nets.slam.run import GROUPS, run_slam
+from neuromesh.core.batch import CoreBatch
+from neuromesh.flat import flatten
+from neuromesh.mapping import CoreLimits, map_network
+from neuromesh.runtime.local import run_local
+from tests.netgen import probe_everything, random_network
+from tests.test_engine_vs_reference import assert_matches_reference
+
+
+class RandomCuts:
+    """Patches CoreBatch so each step, and each fused block (cut to at most 3 steps), runs on a fresh random
+    cut of up to 5 parts; ``parts`` records how many each one had."""
+
+    def __init__(self, monkeypatch, seed):
+        self.rng = np.random.default_rng(seed)
+        self.parts = []
+        step, block = CoreBatch.step, CoreBatch.run_block
+
+        def cut_step(b, t, packets=()):
+            self.recut(b)
+            return step(b, t, packets)
+
+        def cut_block(b, t0, n, *args):
+            self.recut(b)
+            return block(b, t0, min(n, 3), *args)
+
+        monkeypatch.setattr(CoreBatch, "step", cut_step)
+        monkeypatch.setattr(CoreBatch, "run_block", cut_block)
+
+    def recut(self, b):
+        k = int(self.rng.integers(0, min(4, len(b._cuts)) + 1))
+        cuts = np.sort(self.rng.choice(b._cuts, k, replace=False)) * 64
+        b._apply_cut(np.concatenate([[0], cuts, [len(b.gids)]]).astype(np.int64))
+        self.parts.append(b.n_parts)
+        self.could_cut = getattr(self, "could_cut", False) or len(b._cuts) > 0
+
+
+@settings(
+    max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture]
+)
+@given(
+    seed=st.integers(0, 10**6),
+    max_cx=st.sampled_from([64, 300, 1024]),
+    batching=st.sampled_from(["core", "worker"]),
+    n_workers=st.integers(1, 2),
+)
+def test_random_cuts_match_reference_and_counters(monkeypatch, seed, max_cx, batching, n_workers):
+    net, sched, steps = random_network(seed, neurons=120)
+    probe_everything(net)
+    limits = CoreLimits(max_cx=max(max_cx, max(g.cx_per_neuron for g in net.groups.values())))
+    n_cores = map_network(flatten(net), limits).n_cores
+    worker_of_core = np.random.default_rng(seed).integers(0, n_workers, n_cores)
+    kw = dict(schedule=sched, limits=limits, batching=batching, worker_of_core=worker_of_core)
+    whole = run_local(net, steps, threads=1, **kw)
+    with monkeypatch.context() as m:
+        cuts = RandomCuts(m, seed)
+        result = run_local(net, steps, **kw)
+    assert_matches_reference(net, sched, steps, result)
+    np.testing.assert_array_equal(result.counters, whole.counters)
+    if cuts.could_cut:  # a batch with no boundary free of trees runs whole (groups of 3- or 4-compartment
+        assert max(cuts.parts) > 1, "no step ran on more than one part"  # neurons may align so)
+
+
+@pytest.mark.parametrize("seed", [7, 12, 30])
+def test_cuts_are_exactly_the_boundaries_no_tree_crosses(seed):
+    """Each word boundary is an allowed cut if and only if every child and its parent are on one side
+    (these networks have both kinds)."""
+    net, _, _ = random_network(seed, neurons=120)
+    flat = flatten(net)
+    mapping = map_network(flat)
+    b = CoreBatch(flat, mapping, range(mapping.n_cores))
+    child = np.nonzero(b.parent >= 0)[0]
+    words = (len(b.gids) + 63) // 64
+    crossed = [bool(((child < 64 * w) & (b.parent[child] >= 64 * w)).any()) for w in range(1, words)]
+    assert any(crossed) and not all(crossed)
+    assert b._cuts.tolist() == [w for w, c in zip(range(1, words), crossed, strict=True) if not c]
+
+
+def test_slam_on_two_parts_equals_one(monkeypatch):
+    """The flagship network (dendritic trees, learning, a fused source) gives the same spikes and counters
+    on two parts (run_local's default here: numba's thread count) as on one."""
+    from neuromesh.runtime import local
+
+    parts = []
+    apply = CoreBatch._apply_cut
+    monkeypatch.setattr(CoreBatch, "_apply_cut", lambda b, lo: (parts.append(len(lo) - 1), apply(b, lo))[1])
+    runs = []
+    for threads in (1, 2):
+        monkeypatch.setattr(local, "get_num_threads", lambda t=threads: t)
+        runs.append(run_slam("2", 0, 1.5, record_all=True))
+    assert parts[0] == 1 and set(parts[1:]) == {2}
+    one, two = runs
+    for g in GROUPS:
+        a, b = one.result[f"{g}:spikes"], two.result[f"{g}:spikes"]
+        np.testing.assert_array_equal(a.spike_steps, b.spike_steps, err_msg=g)
+        np.testing.assert_array_equal(a.spike_ids, b.spike_ids, err_msg=g)
+    np.testing.assert_array_equal(one.result.counters, two.result.counters)
+    assert one.metrics["heading_error_mean_deg"] == two.metrics["heading_error_mean_deg"]
