@@ -20,7 +20,7 @@ import sys
 from ..transport.zenoh_config import DEFAULT_LEASE_MS
 from . import POSITIVE, run_checked
 
-RANGES = {"worker": 0, "lease_ms": 1, "startup_timeout": POSITIVE}
+RANGES = {"worker": 0, "lease_ms": 1, "startup_timeout": POSITIVE, "threads": 1}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -56,6 +56,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-shm", action="store_true", help="no zenoh shared memory (imitate separate hosts)")
     parser.add_argument("--trace-dir", default=None, help="write this worker's trace file here (default: the job's)")
     parser.add_argument("--startup-timeout", type=float, default=60.0, help="seconds to wait for the launcher/peers")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="threads stepping its cores (default 1; more on a host with spare cores)")  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -92,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
             shm=not args.no_shm,
             startup_timeout_s=args.startup_timeout,
             trace_dir=args.trace_dir,
+            threads=args.threads,
         )
     )
     logging.shutdown()

@@ -70,6 +70,7 @@ class WorkerOptions:
     startup_timeout_s: float = 60.0
     stop_timeout_s: float = 60.0  # how long to wait for the launcher's "stop" after reporting
     trace_dir: str | None = None  # overrides the job's (a worker on another host writes locally)
+    threads: int = 1  # parts of each batch stepping at once (a host with cores to spare; CoreBatch.set_parts)
 
 
 class _Silent:
@@ -233,13 +234,14 @@ class Worker:
             source = lambda m: ScheduleSource(m, flat.n, job.inputs)  # noqa: E731
         built = build_actors(net, flat, mapping, plan, tr, job.steps, actor_ids=mine, source=source,
                              unit_factory=(lambda a: _Silent()) if job.barrier_only else None, trace=trace,
-                             tap=tap)  # fmt: skip
+                             tap=tap, threads=o.threads)  # fmt: skip
         self.actors = built.actors
         tr.inboxes = {a.id: a.inbox for a in built.actors}
         _warm_up([a.unit for a in built.actors])
 
         members.join(me)
-        log.info("worker %d: built actors %s; waiting for the other members", me, mine)
+        parts = {a: b.n_parts for a, b in built.batches.items()}
+        log.info("worker %d: built actors %s (parts per batch %s); waiting for the other members", me, mine, parts)
         want = {str(w) for w in range(job.n_workers)} | {keys.LAUNCHER}
         missing = await self._wait_members(members, want)
         error: BaseException | None = None
