@@ -33,6 +33,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from neuromesh.energy import PAPER, RAPL_ROOT, CpuEnergyMeter, LoihiEnergyModel, energy_by_group
@@ -393,7 +394,10 @@ def run_report(cfg: ReportConfig, log: Callable[[str], None] | None = None) -> d
             progress(j, _summary_line(results[-1][1]))
     else:
         ctx = multiprocessing.get_context("spawn")  # a clean interpreter per worker (no inherited threads)
-        with cf.ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx) as pool:
+        # the cores shared out: each run steps its network on its share (run_local takes numba's count)
+        share = max(1, (os.cpu_count() or 1) // n_workers)
+        with cf.ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=numba.set_num_threads,
+                                    initargs=(share,)) as pool:  # fmt: skip
             futures = {pool.submit(j.fn, *j.args, **j.kwargs): j for j in pool_jobs}
             for fut in cf.as_completed(futures):
                 results.append((futures[fut], fut.result()))
