@@ -388,9 +388,9 @@ def step(
     always come later in index order). The scan walks their set bits in index order, so the
     compartments at rest cost nothing, not even a branch; each counts as an inactive update.
 
-    The batch is cut into parts (``part_lo``: their first compartments, then n), each a thread's when there
-    are several (CoreBatch.set_parts); every part counts into its own ``part_cnt`` table, added to ``cnt``
-    afterwards, and the spikes are gathered part by part, so the outcome is the same for any cut.
+    The batch is cut into parts (``part_lo``: their first compartments, then n; CoreBatch.set_parts). One
+    part runs inline; several run at once, one per thread, each counting into its own ``part_cnt`` table
+    (added to ``cnt`` afterwards) and its spikes gathered in index order, so any cut gives the same step.
     """
     for i in range(n_axons):
         starts[i] = ax_start[axons[i]]
