@@ -45,3 +45,12 @@ def test_bad_environment_file_is_one_line_and_exit_code_2(tmp_path, capsys):
 def test_unknown_environment_name(tmp_path, capsys):
     assert main(["sim", "--env", "7", "--out", str(tmp_path / "x.npz")]) == 2
     assert "unknown environment '7'" in capsys.readouterr().err
+
+
+def test_bag_options_without_a_bag_are_refused_before_simulating(tmp_path, capsys):
+    """--format / --depth-as only shape the --to-bag output; alone they used to be ignored silently."""
+    out = tmp_path / "x.npz"
+    for extra in (["--format", "mcap"], ["--depth-as", "scan"]):
+        assert main(["sim", "--env", "1", "--duration", "2", "--out", str(out), *extra]) == 2
+        assert "give --to-bag too" in capsys.readouterr().err
+    assert not out.exists()

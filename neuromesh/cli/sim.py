@@ -37,15 +37,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="recording to write (.npz)")
     parser.add_argument("--plot", default=None, help="also write a PNG of the environment and the run")
     parser.add_argument("--to-bag", default=None, help="also write the run as a ROS bag (replayable in ROS tools)")
-    parser.add_argument("--format", choices=("ros1", "sqlite3", "mcap"), default="ros1", help="bag format")
-    parser.add_argument("--depth-as", choices=("image", "scan"), default="image",
-                        help="depth as a one-row depth Image + CameraInfo (the simulated pinhole camera) or a "
-                             "LaserScan (needs evenly spaced rays)")  # fmt: skip
+    parser.add_argument("--format", choices=("ros1", "sqlite3", "mcap"), default=None,
+                        help="with --to-bag: the bag format (default ros1)")  # fmt: skip
+    parser.add_argument("--depth-as", choices=("image", "scan"), default=None,
+                        help="with --to-bag: depth as a one-row depth Image + CameraInfo (the simulated pinhole "
+                             "camera, the default) or a LaserScan (needs evenly spaced rays)")  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
     from nets.slam.world import InvalidEnvironment, SimConfig, load_environment, simulate
 
+    if not args.to_bag and (args.format or args.depth_as):
+        print("neuromesh sim: error: --format and --depth-as describe the bag: give --to-bag too", file=sys.stderr)
+        return 2
+    fmt, depth_as = args.format or "ros1", args.depth_as or "image"
     try:
         env = load_environment(args.env)
         config = SimConfig(duration=args.duration, profile=args.profile)
@@ -66,11 +71,11 @@ def run(args: argparse.Namespace) -> int:
         from neuromesh.gateway.ros import RosInputError, write_bag
 
         try:
-            path = write_bag(rec, args.to_bag, format=args.format, depth_as=args.depth_as)
+            path = write_bag(rec, args.to_bag, format=fmt, depth_as=depth_as)
         except (RosInputError, ValueError, FileExistsError) as e:
             print(f"neuromesh sim: error: {e}", file=sys.stderr)
             return 2
-        print(f"wrote {path} ({args.format}, depth as {args.depth_as})")
+        print(f"wrote {path} ({fmt}, depth as {depth_as})")
     if args.plot:
         from nets.slam.world.plot import plot_environment
 
