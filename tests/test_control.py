@@ -85,7 +85,10 @@ def test_results_and_commands_refuse_garbage():
     d = msgpack.unpackb(good.encode(), strict_map_key=False)
     for field, v, msg in (("worker", True, "worker must be int, got bool"), ("ok", [1], "ok must be bool"),
                           ("error", {}, "error must be str or null"), ("last_step", -2, "last_step >= -1"),
-                          ("parts", 3, "parts must be list"), ("nope", 1, "unknown field 'nope'")):  # fmt: skip
+                          ("parts", 3, "parts must be list"), ("nope", 1, "unknown field 'nope'"),
+                          ("stats", {"wall_s": "1.5"}, "stats wall_s must be a number, got str"),
+                          ("stats", {"cpu_s": True}, "stats cpu_s must be a number, got bool"),
+                          ("stats", {"host": b"\x00"}, "stats cannot be written to mesh.json")):  # fmt: skip
         with pytest.raises(ControlError, match=f"result of worker .*{msg}"):
             WorkerResult.decode(msgpack.packb(d | {field: v}, use_bin_type=True))
     assert parse_command(command("abort", "why")) == ("abort", "why")

@@ -15,6 +15,7 @@ Every decoder checks what it reads and raises ``ControlError`` naming the field.
 from __future__ import annotations
 
 import hashlib
+import json
 from dataclasses import asdict, dataclass, field
 
 import msgpack
@@ -58,6 +59,24 @@ _RESULT_TYPES: dict[str, tuple] = {
     "version": (int,), "worker": (int,), "ok": (bool,), "error": (str, None), "last_step": (int,), "parts": (list,),
     "counters": (dict,), "synapse_bytes": (int,), "stats": (dict,),
 }  # fmt: skip
+
+
+# the numbers of a result's stats that the launcher adds up or compares (run summaries, the mesh bench)
+_STAT_NUMBERS = ("wall_s", "cpu_s", "barrier_wait_s", "envelopes_sent", "bytes_sent", "envelopes_received",
+                 "bytes_received")  # fmt: skip
+
+
+def _check_stats(what: str, stats: dict) -> None:
+    """A result's stats hold numbers where the launcher computes with them, and only what mesh.json can
+    hold (no bytes): otherwise the run would end in a TypeError after every worker reported."""
+    for name in _STAT_NUMBERS:
+        v = stats.get(name, 0)
+        if not isinstance(v, int | float) or isinstance(v, bool):
+            raise ControlError(f"{what}: stats {name} must be a number, got {type(v).__name__}")
+    try:
+        json.dumps(stats)
+    except (TypeError, ValueError) as e:
+        raise ControlError(f"{what}: stats cannot be written to mesh.json ({e})") from None
 
 
 def _check_types(what: str, d: dict, table: dict[str, tuple]) -> None:
@@ -189,6 +208,7 @@ class WorkerResult:
             raise ControlError(f"result: version must be {RESULT_VERSION}")
         where = f"result of worker {d.get('worker')!r:.20}"
         _check_types(where, d, _RESULT_TYPES)
+        _check_stats(where, d.get("stats", {}))
         if d.get("worker", 0) < 0 or d.get("last_step", 0) < -1 or d.get("synapse_bytes", 0) < 0:
             # last_step -1: an input source (first step 0) that never stepped
             raise ControlError(f"{where}: worker and synapse_bytes must be >= 0, last_step >= -1")
