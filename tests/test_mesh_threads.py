@@ -1,6 +1,7 @@
 """A mesh worker started by hand with --threads 2, as on a workstation with cores to spare, steps its cores
 in parts at once; the run's spikes equal one process's (real worker processes on loopback)."""
 
+import re
 import subprocess
 import sys
 
@@ -10,6 +11,7 @@ import neuromesh.trace
 from neuromesh import netfile
 from neuromesh.bench.workloads import build
 from neuromesh.mapping import CoreLimits
+from neuromesh.runtime.launcher import run_processes
 from neuromesh.runtime.local import run_local
 from neuromesh.transport.zenoh_config import free_ports
 
@@ -48,7 +50,7 @@ def test_a_worker_on_two_threads_gives_the_spikes_of_one_process(tmp_path):
                 p.wait()
     assert launcher.returncode == 0, err_a[-3000:]
     assert worker.returncode == 0, err_b[-3000:]
-    assert "(parts per batch {1: 2})" in err_b or "(parts per batch {2: 2})" in err_b, err_b[-3000:]
+    assert re.search(r"parts per batch \{\d+: 2\}", err_b), err_b[-3000:]
     tr = neuromesh.trace.open(tmp_path / "run")
     one = run_local(net, steps, schedule=sched, limits=CoreLimits(max_cx=1000), threads=1)
     fired = 0
@@ -59,3 +61,19 @@ def test_a_worker_on_two_threads_gives_the_spikes_of_one_process(tmp_path):
         np.testing.assert_array_equal(ids, d.spike_ids, err_msg=g)
         fired += len(st)
     assert fired > 1000
+
+
+def test_the_launcher_passes_threads_to_the_workers_it_spawns(tmp_path):
+    """run_processes(threads=2) (neuromesh run --threads 2): the spawned worker steps in 2 parts, same spikes."""
+    net, sched, _ = build("B1", 200)
+    steps = 200
+    for g in net.groups:
+        net.probe(g, "spikes")
+    limits = CoreLimits(max_cx=1000)
+    r = run_processes(net, steps, workers=1, schedule=sched, limits=limits, out_dir=tmp_path / "run", threads=2)
+    log = (tmp_path / "run" / "worker-0.log").read_text()
+    assert re.search(r"parts per batch \{\d+: 2\}", log), log[-2000:]
+    one = run_local(net, steps, schedule=sched, limits=limits, threads=1)
+    for g in net.groups:
+        np.testing.assert_array_equal(r[f"{g}:spikes"].spike_steps, one[f"{g}:spikes"].spike_steps, err_msg=g)
+        np.testing.assert_array_equal(r[f"{g}:spikes"].spike_ids, one[f"{g}:spikes"].spike_ids, err_msg=g)

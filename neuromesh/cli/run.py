@@ -30,7 +30,7 @@ import numpy as np
 from ..transport.zenoh_config import DEFAULT_LEASE_MS
 from . import POSITIVE
 
-RANGES = {"workers": 1, "steps": 0, "max_cx": 1, "lease_ms": 1, "step_timeout": POSITIVE}
+RANGES = {"workers": 1, "steps": 0, "max_cx": 1, "lease_ms": 1, "step_timeout": POSITIVE, "threads": 1}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -64,6 +64,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", default=None, help="zenoh JSON5 config for every session (deploy/secure/)")
     parser.add_argument("--no-shm", action="store_true", help="no zenoh shared memory")
     parser.add_argument("--tap", action="store_true", help="publish a live tap (neuromesh trace tap)")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="threads per spawned worker (default 1: the workers share this host's cores)")  # fmt: skip
     parser.add_argument("--step-timeout", type=float, default=30.0, help="abort when no step completes for this long")
     parser.add_argument("--dry-run", action="store_true", help="write the report and placement, run nothing")
 
@@ -122,6 +124,7 @@ def run(args: argparse.Namespace) -> int:
             limits=limits, out_dir=args.out, run_id=args.run_id, lease_ms=args.lease_ms, host=args.host,
             protocol=args.protocol, listen=args.listen, connect=tuple(args.connect), spawn=spawn, gossip=args.gossip,
             config=args.config, shm=not args.no_shm, tap=args.tap, step_timeout_s=args.step_timeout,
+            threads=args.threads,
             on_ready=lambda info: print(f"run {info.run_id}: launcher on {info.launcher}, workers "
                                         f"{info.workers} (pids {info.pids})", file=sys.stderr, flush=True),
         )  # fmt: skip

@@ -135,6 +135,7 @@ class Launcher:
         startup_timeout_s: float = 60.0,
         env: dict[str, str] | None = None,
         on_ready: Callable[[MeshInfo], None] | None = None,
+        threads: int = 1,
     ):
         if not isinstance(steps, int) or steps < 0:
             raise ValueError(f"steps must be a non-negative integer, got {steps!r}")
@@ -165,6 +166,9 @@ class Launcher:
         self.barrier_only, self.tap = barrier_only, tap
         self.step_timeout_s, self.startup_timeout_s = step_timeout_s, startup_timeout_s
         self.env, self.on_ready, self.connect = env, on_ready, tuple(connect)
+        if not isinstance(threads, int) or threads < 1:
+            raise ValueError(f"threads must be a positive integer, got {threads!r}")
+        self.threads = threads  # per spawned worker (neuromesh worker --threads)
         ports = free_ports(1 + len(self.spawn), host)
         self.endpoint = listen or _endpoint(protocol, host, ports[0])
         self.worker_endpoints = {k: _endpoint(protocol, host, p) for k, p in zip(self.spawn, ports[1:], strict=True)}
@@ -215,6 +219,8 @@ class Launcher:
             cmd += ["--config", str(self.config)]
         if not self.shm:
             cmd.append("--no-shm")
+        if self.threads > 1:
+            cmd += ["--threads", str(self.threads)]
         return cmd
 
     # ------------------------------------------------------------------ the run
