@@ -52,3 +52,18 @@ def test_bench_writes_the_engine_and_the_numpy_loop_side_by_side(tmp_path, capsy
     assert "same spikes and events" in capsys.readouterr().err
     assert main(["bench", "--workload", "B3", "--steps", "500", "--no-baseline", "--json", str(out)]) == 0
     assert "numpy_ref" not in json.loads(out.read_text())["workloads"][0]
+
+
+def test_bench_threads_list_measures_each_count_beside_one_numpy_loop(tmp_path, capsys):
+    """--threads 1,2: one entry per count, same spikes and events (parts change nothing), the numpy loop
+    once, beside the first, and every entry's ratio against it."""
+    out = tmp_path / "b1.json"
+    assert main(["bench", "--workload", "B1", "--steps", "300", "--threads", "1,2", "--json", str(out)]) == 0
+    a, b = json.loads(out.read_text())["workloads"]
+    assert (a["threads"], b["threads"]) == (1, 2)
+    assert (a["spikes"], a["syn_events"]) == (b["spikes"], b["syn_events"]) and a["spikes"] > 0
+    assert "numpy_ref" in a and "numpy_ref" not in b
+    assert b["vs_numpy_ref"] == pytest.approx(b["steps_per_s"] / a["numpy_ref"]["steps_per_s"], rel=1e-2)
+    with pytest.raises(SystemExit) as e:  # argparse's usage error
+        main(["bench", "--workload", "B1", "--threads", "1,x", "--json", str(out)])
+    assert e.value.code == 2 and "--threads: expected positive integers" in capsys.readouterr().err

@@ -64,14 +64,17 @@ def run(args: argparse.Namespace) -> int:
     if args.workers:
         return _run_processes(args, names)
     for name in names:
-        for i, threads in enumerate(args.threads or [None]):
+        ref = None
+        for threads in args.threads or [None]:
             print(f"bench {name} ...", file=sys.stderr, flush=True)
-            r = bench_local(name, args.steps, args.batching, args.max_cx, baseline=not args.no_baseline and i == 0,
+            r = bench_local(name, args.steps, args.batching, args.max_cx, baseline=not args.no_baseline and ref is None,
                             threads=threads)  # fmt: skip
+            ref = r.get("numpy_ref", ref)
+            if ref is not None and "numpy_ref" not in r:  # the numpy loop ran once, beside the first entry
+                r["vs_numpy_ref"] = round(r["steps_per_s"] / ref["steps_per_s"], 3)
             print(f"  {r['steps_per_s']:.0f} steps/s, {r['syn_events_per_s']:.3g} syn events/s, {r['cores']} cores, "
                   f"{r['threads']} threads", file=sys.stderr)  # fmt: skip
             if "numpy_ref" in r:
-                ref = r["numpy_ref"]
                 same = "same" if (ref["spikes"], ref["syn_events"]) == (r["spikes"], r["syn_events"]) else "DIFFERENT"
                 print(f"  numpy loop: {ref['steps_per_s']:.0f} steps/s, {ref['syn_events_per_s']:.3g} syn events/s "
                       f"(engine {r['vs_numpy_ref']:.2f}x; {same} spikes and events)", file=sys.stderr)  # fmt: skip
