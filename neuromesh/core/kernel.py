@@ -225,15 +225,14 @@ LIVE_NO, LIVE_YES, LIVE_ALWAYS = 0, 1, 2
 
 
 @njit(cache=True, inline="always")
-def _part(t, seed, part, lo, hi, starts, n_axons, srcs, n_srcs, syn, cfg, prm, gid, live, parent, core_ptr, u, v, ref,
-          Q, val, spk, spk_buf, fired_t, cnt, cx_core, bits, syn_ev):  # fmt: skip
+def _part(t, seed, part, lo, hi, shared, cnt, syn_ev):
     """Deliver and update the compartments [lo, hi) of a batch, a whole number of bitmap words that no
     dendritic tree crosses, so parts touch disjoint words and can run at once. Their fired somas go to
-    spk_buf[lo:] (returns how many); ``cnt`` and ``syn_ev`` are the part's own counter rows. ``syn`` is
-    (part_ptr, s_post, s_wact, s_delay) and ``bits`` (visit, qmask, pokem): under 30 arguments, or CPython
-    passes them as *args, which numba cannot inline."""
-    part_ptr, s_post, s_wact, s_delay = syn
-    visit, qmask, pokem = bits
+    spk_buf[lo:] (returns how many); ``cnt`` and ``syn_ev`` are the part's own counter rows. ``shared``:
+    the arrays all parts use (step's, one tuple: with 30 arguments or more CPython passes them as *args,
+    which numba cannot inline)."""
+    (starts, n_axons, srcs, n_srcs, part_ptr, s_post, s_wact, s_delay, cfg, prm, gid, live, parent, core_ptr, u, v,
+     ref, Q, val, spk, spk_buf, fired_t, cx_core, visit, qmask, pokem) = shared  # fmt: skip
     _deliver(t, lo, hi, part, starts, n_axons, srcs, n_srcs, part_ptr, s_post, s_wact, s_delay, Q, qmask, cx_core,
              core_ptr, syn_ev)  # fmt: skip
     for k in range(syn_ev.shape[0]):
@@ -352,22 +351,17 @@ def _part(t, seed, part, lo, hi, starts, n_axons, srcs, n_srcs, syn, cfg, prm, g
 
 
 @njit(cache=True)
-def _part_call(t, seed, part, lo, hi, starts, n_axons, srcs, n_srcs, syn, cfg, prm, gid, live, parent, core_ptr, u, v,
-               ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, bits, syn_ev):  # fmt: skip
+def _part_call(t, seed, part, lo, hi, shared, cnt, syn_ev):
     """_part, not inlined: numba cannot inline into a prange body. step inlines it where one part runs
     alone (a call passing ~30 arrays would cost B3, ~2 us a step, a third of its speed)."""
-    return _part(t, seed, part, lo, hi, starts, n_axons, srcs, n_srcs, syn, cfg, prm, gid, live, parent, core_ptr, u,
-                 v, ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, bits, syn_ev)  # fmt: skip
+    return _part(t, seed, part, lo, hi, shared, cnt, syn_ev)
 
 
 @njit(cache=True, parallel=True)
-def _parts(t, seed, part_lo, starts, n_axons, srcs, n_srcs, syn, cfg, prm, gid, live, parent, core_ptr, u, v, ref, Q,
-           val, spk, spk_buf, fired_t, part_cnt, cx_core, bits, syn_ev, part_n):  # fmt: skip
+def _parts(t, seed, part_lo, shared, part_cnt, syn_ev, part_n):
     """The parts of a step at once, one per thread (numba's pool)."""
     for j in prange(part_lo.shape[0] - 1):
-        part_n[j] = _part_call(t, seed, j, part_lo[j], part_lo[j + 1], starts, n_axons, srcs, n_srcs, syn, cfg, prm,
-                               gid, live, parent, core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, part_cnt[j],
-                               cx_core, bits, syn_ev[j])  # fmt: skip
+        part_n[j] = _part_call(t, seed, j, part_lo[j], part_lo[j + 1], shared, part_cnt[j], syn_ev[j])
 
 
 @njit(cache=True)
@@ -399,16 +393,12 @@ def step(
     for k in range(core_ptr.shape[0] - 1):
         cnt[k, CNT_INACTIVE] += core_ptr[k + 1] - core_ptr[k]
     n_parts = part_lo.shape[0] - 1
-    n_src = loop_n[0]
-    syn = (part_ptr, s_post, s_wact, s_delay)
-    bits = (visit, qmask, pokem)
+    shared = (starts, n_axons, loop_src, loop_n[0], part_ptr, s_post, s_wact, s_delay, cfg, prm, gid, live, parent,
+              core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cx_core, visit, qmask, pokem)  # fmt: skip
     if n_parts == 1:  # one part counts into the batch's table and leaves its spikes where they belong
-        n_spk = _part(t, seed, 0, part_lo[0], part_lo[1], starts, n_axons, loop_src, n_src, syn, cfg, prm, gid, live,
-                      parent, core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, bits,
-                      syn_ev[0])  # fmt: skip
+        n_spk = _part(t, seed, 0, part_lo[0], part_lo[1], shared, cnt, syn_ev[0])
     else:
-        _parts(t, seed, part_lo, starts, n_axons, loop_src, n_src, syn, cfg, prm, gid, live, parent, core_ptr, u, v,
-               ref, Q, val, spk, spk_buf, fired_t, part_cnt, cx_core, bits, syn_ev, part_n)  # fmt: skip
+        _parts(t, seed, part_lo, shared, part_cnt, syn_ev, part_n)
         n_spk = 0
         for j in range(n_parts):  # in index order, as one part would have left them
             base = part_lo[j]
