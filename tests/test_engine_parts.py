@@ -97,7 +97,7 @@ def test_slam_on_two_parts_equals_one(monkeypatch):
     for threads in (1, 2):
         monkeypatch.setattr(local, "get_num_threads", lambda t=threads: t)
         runs.append(run_slam("2", 0, 1.5, record_all=True))
-    assert parts[0] == 1 and set(parts[1:]) == {2}
+    assert parts == [1, 1, 2, 2]  # each run_slam: the 2-step warm-up, then the run
     one, two = runs
     for g in GROUPS:
         a, b = one.result[f"{g}:spikes"], two.result[f"{g}:spikes"]

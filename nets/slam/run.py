@@ -118,6 +118,10 @@ def run_slam(
                        float(recording.heading_at([t0])[0]) if known_start else 0.0, int(correct_after_s / p.dt),
                        realtime or live is not None)  # fmt: skip
     gateway = spec.gateway(net, recording)
+    if workers == 1 and not gateway_process:
+        # load the compiled kernels (~1 s; the first run after an install compiles them, ~40 s) before the
+        # clock starts, so steps_per_s is the network's speed: two steps of the same network, thrown away
+        run_local(net, 2, threads=threads)
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     if workers > 1 or gateway_process:
         if live is not None:
