@@ -59,19 +59,23 @@ class Progress:
 
     def __init__(self, total: int, enabled: bool = True):
         self.total, self.enabled = total, enabled
-        self.t0 = self.last = time.perf_counter()
+        self.last = time.perf_counter()
+        self.base: tuple[int, float] | None = None  # the first report: the rate counts from there, after set-up
 
     def __call__(self, t: int) -> None:
         if not self.enabled or t % 500:
             return
         now = time.perf_counter()
-        if now - self.last < 0.5 and t != self.total:
+        if self.base is not None and now - self.last < 0.5 and t != self.total:
             return
         self.last = now
-        rate = t / max(now - self.t0, 1e-9)
-        eta = (self.total - t) / rate if rate else float("inf")
-        print(f"\r  step {t}/{self.total} ({100 * t / self.total:.0f}%), {rate:.0f} steps/s, eta {eta:.0f} s ",
-              end="", file=sys.stderr, flush=True)  # fmt: skip
+        if self.base is None:
+            self.base = (t, now)
+        t0, s0 = self.base
+        rate = (t - t0) / (now - s0) if t > t0 else 0.0
+        speed = f", {rate:.0f} steps/s, eta {(self.total - t) / rate:.0f} s " if rate else " "
+        print(f"\r  step {t}/{self.total} ({100 * t / self.total:.0f}%){speed}", end="", file=sys.stderr,
+              flush=True)  # fmt: skip
 
     def done(self) -> None:
         if self.enabled:
@@ -117,6 +121,9 @@ def run(args: argparse.Namespace) -> int:
     robot_s = recording.duration if recording is not None else (duration or SimConfig().duration or 120)
     steps_hint = int(round(robot_s / 0.001))
     progress = Progress(steps_hint, enabled=not args.quiet)
+    if not args.quiet and args.workers == 1 and not args.gateway_process:
+        print("  loading the compiled kernels (the first run after an install compiles them: under a minute)",
+              file=sys.stderr, flush=True)  # fmt: skip
     run_ = run_slam(env, args.seed, duration, visual=not args.no_visual, record_all=True, recording=recording,
                     trace_dir=args.out if args.trace else None, on_step=progress, workers=args.workers,
                     gateway_process=args.gateway_process, realtime=args.realtime, threads=args.threads)  # fmt: skip
