@@ -14,7 +14,7 @@ from neuromesh.gateway.gateway import GatewaySource, SensorGateway
 from neuromesh.gateway.recording import Recording
 from neuromesh.gateway.streams import LiveStreams
 from neuromesh.inputs import SpikeSchedule
-from neuromesh.runtime.local import RunResult, run_local
+from neuromesh.runtime.local import RunResult, run_local, warm_up
 
 from . import decode
 from .gateway_process import FACTORY, GatewaySpec
@@ -120,8 +120,8 @@ def run_slam(
     gateway = spec.gateway(net, recording)
     if workers == 1 and not gateway_process:
         # load the compiled kernels (~1 s; the first run after an install compiles them, ~40 s) before the
-        # clock starts, so steps_per_s is the network's speed: two steps of the same network, thrown away
-        run_local(net, 2, threads=threads)
+        # clock starts, so steps_per_s is the network's speed
+        warm_up(net, threads)
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     if workers > 1 or gateway_process:
         if live is not None:

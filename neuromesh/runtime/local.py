@@ -22,6 +22,7 @@ from ..packet import Packet
 from ..trace.probes import BatchRecorder, ProbeData, TraceOptions, merge
 from ..trace.run import RunTrace, WorkerTrace
 from .actor import Actor, Transport, Unit
+from .compile_lock import compile_lock
 from .plan import Plan, make_plan
 from .source import ScheduleSource, Source
 
@@ -144,6 +145,13 @@ class Actors:
     @property
     def synapse_bytes(self) -> int:
         return sum(b.synapse_bytes for b in self.batches.values())
+
+
+def warm_up(net: Network, threads: int | None = None) -> None:
+    """Two thrown-away steps of ``net``: its kernels loaded (or, after an install, compiled) before a timed
+    run, one process of this machine at a time (compile_lock)."""
+    with compile_lock():
+        run_local(net, 2, threads=threads)
 
 
 def build_actors(

@@ -48,6 +48,7 @@ from ..transport.pump import PumpLoop
 from ..transport.session import session as zenoh_session
 from ..transport.zenoh_config import DEFAULT_LEASE_MS, mesh_config
 from ..transport.zenoh_transport import MeshAbort, ZenohTransport
+from .compile_lock import compile_lock
 from .local import build_actors
 from .plan import make_plan
 from .source import ScheduleSource
@@ -329,14 +330,15 @@ def _warm_up(units: list) -> None:
     kernel in a process loads it from the cache (~1 s CPU on this machine), which would otherwise
     land in the first step and in every timing. The packet check is loaded for both kinds of array it
     sees: the wire's (read-only, np.frombuffer) and the engine's own."""
-    lut = np.zeros(1, np.int64)
-    for a in (np.frombuffer(bytes(4), np.uint32), np.zeros(1, np.uint32)):
-        K.translate_axons(a, a, a, lut, lut, np.empty(1, np.int64))
-    for u in units:
-        try:
-            copy.deepcopy(u).step(1, [])
-        except Exception as e:  # a user source that cannot be copied or stepped early: it warms up live
-            log.debug("warm-up of %s skipped: %s", type(u).__name__, e)
+    with compile_lock():  # the other workers starting now wait, then load what this one compiled
+        lut = np.zeros(1, np.int64)
+        for a in (np.frombuffer(bytes(4), np.uint32), np.zeros(1, np.uint32)):
+            K.translate_axons(a, a, a, lut, lut, np.empty(1, np.int64))
+        for u in units:
+            try:
+                copy.deepcopy(u).step(1, [])
+            except Exception as e:  # a user source that cannot be copied or stepped early: it warms up live
+                log.debug("warm-up of %s skipped: %s", type(u).__name__, e)
 
 
 def _axons(mapping: Mapping, cores: list[int]) -> dict[int, int]:
