@@ -120,8 +120,8 @@ def run_slam(
     gateway = spec.gateway(net, recording)
     if workers == 1 and not gateway_process:
         # load the compiled kernels (~1 s; the first run after an install compiles them, ~40 s) before the
-        # clock starts, so steps_per_s is the network's speed
-        warm_up(net, threads)
+        # clock starts, so steps_per_s is the network's speed; a gateway of its own feeds the two steps
+        warm_up(net, threads, lambda m: GatewaySource(m, net.n_gids, spec.gateway(net, recording)))
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     if workers > 1 or gateway_process:
         if live is not None:

@@ -147,11 +147,12 @@ class Actors:
         return sum(b.synapse_bytes for b in self.batches.values())
 
 
-def warm_up(net: Network, threads: int | None = None) -> None:
-    """Two thrown-away steps of ``net``: its kernels loaded (or, after an install, compiled) before a timed
-    run, one process of this machine at a time (compile_lock)."""
+def warm_up(net: Network, threads: int | None = None, source: Callable[[Mapping], Source] | None = None) -> None:
+    """Two thrown-away steps of ``net`` (fed by ``source``, as the run will be): its kernels, and the
+    source's, loaded (or, after an install, compiled) before a timed run, one process of this machine at a
+    time (compile_lock)."""
     with compile_lock():
-        run_local(net, 2, threads=threads)
+        run_local(net, 2, threads=threads, source=source)
 
 
 def build_actors(
