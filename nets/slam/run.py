@@ -139,9 +139,8 @@ def run_slam(
                                    out_dir=trace_dir)  # fmt: skip
     else:
         kw = {"trace_dir": trace_dir} if trace_dir is not None else {}
-        kw["threads"] = threads
         result = run_local(net, steps, source=lambda m: GatewaySource(m, net.n_gids, gateway, realtime=spec.realtime),
-                           on_step=on_step, **kw)  # fmt: skip
+                           on_step=on_step, threads=threads, **kw)  # fmt: skip
     wall = time.perf_counter() - t_wall
     cpu = getattr(result, "cpu_s", None) or (time.process_time() - t_cpu)  # a mesh reports all its workers
     if live is not None:
