@@ -19,7 +19,7 @@ Step order inside one step t (loihi-model.md §8.5):
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import get_num_threads, njit, prange
 from numba.cpython.unsafe.numbers import trailing_zeros
 
 from ..flat import P
@@ -362,6 +362,14 @@ def _parts(t, seed, part_lo, shared, part_cnt, syn_ev, part_n):
     """The parts of a step at once, one per thread (numba's pool)."""
     for j in prange(part_lo.shape[0] - 1):
         part_n[j] = _part_call(t, seed, j, part_lo[j], part_lo[j + 1], shared, part_cnt[j], syn_ev[j])
+
+
+# numba's thread pool is started here, at import, not by the first call of _parts. A process that loads
+# _parts from the cache and compiles a new caller of it (step, run_block) caches that caller without the
+# hook that starts the pool (numba issue #8578), so a later process that loads only the caller calls into
+# a pool that was never started: a segfault. Running with --batching core and then the SLAM demo did
+# exactly that (tests/test_kernel_cache.py).
+get_num_threads()
 
 
 @njit(cache=True)
