@@ -1,6 +1,8 @@
 """The SLAM run split over worker processes (a real loopback zenoh mesh) spikes exactly as in one, with
 the gateway's spikes shipped in the job or encoded live by a gateway process of its own."""
 
+import time
+
 import numpy as np
 import pytest
 
@@ -14,8 +16,14 @@ def one():
 
 @pytest.mark.parametrize("gateway_process", [False, True])
 def test_workers_give_the_same_spikes_as_one_process(one, gateway_process):
+    t = time.perf_counter()
     two = run_slam("2", 0, 3.0, correct_after_s=1.5, workers=2, gateway_process=gateway_process)
+    total = time.perf_counter() - t
     assert two.result.mapping.n_cores > 1
+    # speed is the slowest worker's stepping time, as in one process; starting the mesh is counted apart
+    assert two.wall_s == max(w["wall_s"] for w in two.result.workers)
+    assert two.setup_s > 0 and two.wall_s + two.setup_s <= total
+    assert two.metrics["steps_per_s"] == round(two.steps / two.wall_s, 1)
     if gateway_process:
         plan = two.result.plan
         assert plan.actor_worker[plan.source] == 2  # the gateway ran in a third process, alone

@@ -28,6 +28,10 @@ GROUPS = ("hd", "t_up", "t_down", "border", "border_free", "map", "map_free", "o
 
 @dataclass
 class SlamRun:
+    """``wall_s`` is the time spent stepping the network (in one process from the first step, on a mesh the
+    slowest worker's from the start barrier), so that steps per second mean the same in both; ``setup_s``
+    is the rest: building the cores, and on a mesh starting the workers and shipping them the network."""
+
     env: Environment | None  # None for a recorded run without a known world (no map score)
     recording: Recording
     params: SlamParams
@@ -45,6 +49,7 @@ class SlamRun:
     true_grid: np.ndarray = field(default=None)
     bayes: list = field(default_factory=list)
     metrics: dict = field(default_factory=dict)
+    setup_s: float = 0.0
 
 
 def run_slam(
@@ -141,11 +146,12 @@ def run_slam(
         kw = {"trace_dir": trace_dir} if trace_dir is not None else {}
         result = run_local(net, steps, source=lambda m: GatewaySource(m, net.n_gids, gateway, realtime=spec.realtime),
                            on_step=on_step, threads=threads, **kw)  # fmt: skip
-    wall = time.perf_counter() - t_wall
+    total = time.perf_counter() - t_wall
     cpu = getattr(result, "cpu_s", None) or (time.process_time() - t_cpu)  # a mesh reports all its workers
     if live is not None:
         recording, t0 = live.to_recording(gateway.t0), 0.0
-    run = SlamRun(environment, recording, p, result, steps, wall, int(round(window_s / p.dt)), t0)
+    run = SlamRun(environment, recording, p, result, steps, result.wall_s, int(round(window_s / p.dt)), t0,
+                  setup_s=max(0.0, total - result.wall_s))  # fmt: skip
     run.metrics["gateway"] = dict(gateway.counters)
     run.metrics["cpu_s"] = round(cpu, 3)
     run.metrics["cpu_per_robot_s"] = round(cpu / max(steps * p.dt, 1e-9), 4)
@@ -232,6 +238,7 @@ def _steps_and_resources(run: SlamRun) -> dict:
     r, p, m = run.result, run.params, {}
     m["steps"] = run.steps
     m["wall_s"] = round(run.wall_s, 3)
+    m["setup_s"] = round(run.setup_s, 3)
     m["steps_per_s"] = round(run.steps / run.wall_s, 1) if run.wall_s else None
     m["realtime_factor"] = round(run.steps * p.dt / run.wall_s, 2) if run.wall_s else None
     m["resources"] = {

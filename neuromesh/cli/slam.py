@@ -135,6 +135,7 @@ def run(args: argparse.Namespace) -> int:
           f"(std {m.get('heading_error_std_deg', float('nan')):.2f}, final "
           f"{m.get('heading_error_final_deg', float('nan')):.2f}); map IoU {m['map_iou']:.2f}; "
           f"BI vs optimal: mean {m['bi_mean_diff_deg']:.2f} deg, std {m['bi_std_diff_deg']:.2f} deg; "
-          f"{m['steps_per_s']:.0f} steps/s ({m['realtime_factor']:.1f}x real time)", file=sys.stderr)  # fmt: skip
+          f"{m['steps_per_s']:.0f} steps/s ({m['realtime_factor']:.1f}x real time; {m['setup_s']:.1f} s to start)",
+          file=sys.stderr)  # fmt: skip
     print(f"  wrote {args.out / 'metrics.json'} and {', '.join(p.name for p in paths)}", file=sys.stderr)
     return 0
