@@ -13,6 +13,7 @@ from neuromesh.model.dendrite import Join, Neuron
 from neuromesh.network import Learning, Network, Trace
 from neuromesh.packet import Packet, PacketError, decode, encode
 from neuromesh.runtime.inbox import Inbox
+from neuromesh.runtime.local import run_local
 
 
 @pytest.mark.parametrize(
@@ -126,6 +127,9 @@ def test_fractional_or_nan_ids_and_steps_are_refused_not_truncated():
         net.groups["a"].gids(None, [2.5])
     with pytest.raises(ValueError, match=r"group 'a': no compartment named 'zz'"):
         net.probe("a", "v", compartment="zz")
+    for threads in (0, -2, 1.5, True):  # 0 used to run on one part without a word
+        with pytest.raises(ValueError, match=rf"threads must be a positive integer .*, got {threads!r}"):
+            run_local(net, 3, threads=threads)
     s = SpikeSchedule()
     s.add(net, "in", np.array([1.0, 3.0]), [0, 1])  # integral floats are integers
     np.testing.assert_array_equal(s.spikes["in"][0], [1, 3])

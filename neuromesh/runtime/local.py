@@ -86,6 +86,8 @@ def run_local(
     """
     if not isinstance(steps, int) or steps < 0:
         raise ValueError(f"steps must be a non-negative integer, got {steps!r}")
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
+        raise ValueError(f"threads must be a positive integer (or None for numba's thread count), got {threads!r}")
     flat = flatten(net)
     mapping = map_network(flat, limits)
     plan = make_plan(mapping, worker_of_core, batching)
