@@ -30,7 +30,8 @@ GROUPS = ("hd", "t_up", "t_down", "border", "border_free", "map", "map_free", "o
 class SlamRun:
     """``wall_s`` is the time spent stepping the network (in one process from the first step, on a mesh the
     slowest worker's from the start barrier), so that steps per second mean the same in both; ``setup_s``
-    is the rest: building the cores, and on a mesh starting the workers and shipping them the network."""
+    is the rest: building the cores, and on a mesh starting the workers and shipping them the network (with
+    the gateway's spikes for the whole run, encoded first, unless the gateway runs in a process of its own)."""
 
     env: Environment | None  # None for a recorded run without a known world (no map score)
     recording: Recording
