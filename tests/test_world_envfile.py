@@ -128,6 +128,13 @@ def test_unknown_builtin_name_lists_the_choices():
         load_environment("five")
 
 
+def test_a_missing_file_or_a_directory_is_named_as_such(tmp_path):
+    with pytest.raises(InvalidEnvironment, match=r"environment file '.*room.json' does not exist \(built-in: 1, 2"):
+        load_environment(tmp_path / "room.json")
+    with pytest.raises(InvalidEnvironment, match=r"environment file '.*' is a directory"):
+        load_environment(tmp_path)
+
+
 # -- the five built-in environments, against the dimensions docs/environments.md states --------------
 
 

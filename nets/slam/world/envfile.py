@@ -40,6 +40,11 @@ def locate(name_or_path: str | Path) -> tuple[str, str]:
         ref = resources.files("nets.slam").joinpath("envs", f"{key}.json")
         return f"nets/slam/envs/{key}.json", ref.read_text(encoding="utf-8")
     path = Path(key)
+    if path.suffix == ".json" or len(path.parts) > 1:  # meant as a file
+        if path.is_dir():
+            raise InvalidEnvironment(f"environment file {key!r} is a directory")
+        if not path.exists():
+            raise InvalidEnvironment(f"environment file {key!r} does not exist (built-in: {', '.join(BUILTIN)})")
     if not path.is_file():
         raise InvalidEnvironment(
             f"unknown environment {key!r}: give one of {', '.join(BUILTIN)} or the path of a .json file"
