@@ -212,7 +212,9 @@ class CoreBatch:
         self.fired_t = np.full(n, -1, np.int64)
         self.n_spk = 0
         self.counters = np.zeros((len(cores), K.N_COUNTERS), np.int64)
-        self._learning = _LearningState(flat, self, syn, src) if flat.learning and len(syn) else None
+        self._learning = L = _LearningState(flat, self, syn, src) if flat.learning and len(syn) else None
+        self._block_learning = (L.lt_args, L.le_args, L.epoch, L.due) if L else _NO_LEARNING
+        self._ext = np.zeros(len(self.loop_src), np.int64)  # the sources delivered at a step (step_learn)
         # where the batch may be cut into parts: word boundaries that no dendritic tree crosses
         cross = np.zeros(n + 2, np.int64)
         np.add.at(cross, child + 1, 1)  # a child i and its parent j > i: boundaries i+1 .. j are crossed
@@ -282,8 +284,6 @@ class CoreBatch:
         self.loop_src = np.zeros(len(self.loop_src) + len(source_gids), np.int64)  # own somas + the ports
         self._pack()
         self._ext = np.zeros(len(self.loop_src), np.int64)
-        L = self._learning
-        self._block_learning = (L.lt_args, L.le_args, L.epoch, L.due) if L else _NO_LEARNING
         return True
 
     def run_block(self, t0: int, n: int, in_ptr: np.ndarray, in_src: np.ndarray, spk_ptr: np.ndarray,
@@ -345,14 +345,18 @@ class CoreBatch:
         """Step t on the packets of step t - 1; returns the packets of step t by receiving actor (only
         those that receive spikes)."""
         axons = self.check(t, packets) if packets else _EMPTY
-        if self._learning is not None:  # the pre traces see every delivered source, the batch's own included
-            delivered = np.concatenate([self._ax_src[axons], self.loop_src[: self.loop_n[0]]])
-        if len(axons) > len(self._starts):
-            self._starts = np.zeros(2 * len(axons), np.int64)
+        n = len(axons)
+        if n > len(self._starts):
+            self._starts = np.zeros(2 * n, np.int64)
             self._pack()
-        self.n_spk = K.step(t, self.seed, axons, len(axons), *self._step_args)
-        if self._learning is not None:
-            self._learning.step(t, delivered)
+        if self._learning is None:  # (step_learn would unpack the empty learning arrays for nothing)
+            self.n_spk = K.step(t, self.seed, axons, n, *self._step_args)
+        else:
+            if n + len(self.loop_src) > len(self._ext):
+                self._ext = np.zeros(2 * n + len(self.loop_src), np.int64)
+            lt, le, epoch, due = self._block_learning
+            self.n_spk = K.step_learn(t, self.seed, axons, n, self._step_args, True, self._ax_src, self._ext, lt, le,
+                                      epoch, due)  # fmt: skip
         return self.outbox.packets(t, self.slot_ptr, self.out_buf)
 
     # ------------------------------------------------------------------ views for probes
@@ -450,6 +454,3 @@ class _LearningState:
         return (self.ls_syn, self.ls_x, self.ls_y, self.ls_spec, self.ls_gid, b.s_w, b.s_wact, b.s_delay, b.s_tag,
                 self.x0, self.tx, self.y0, self.ty, self.xhist, self.yhist, self.x_spec, self.y_spec, self.epoch,
                 self.stoch, self.rule_ptr, self.rules, self.wq, b.counters, b.cx_core, b.s_post)  # fmt: skip
-
-    def step(self, t: int, srcs: np.ndarray) -> None:
-        K.learn(t, self.b.seed, srcs, self.lt_args, self.le_args, self.epoch, self.due)

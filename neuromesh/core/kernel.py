@@ -763,6 +763,26 @@ def learn(t, seed, srcs, LT, LE, epoch, due):
 
 
 @njit(cache=True)
+def step_learn(t, seed, axons, n_axons, S, learning, ax_src, ext, LT, LE, epoch, due):
+    """``step`` and then, for a batch with plastic synapses, ``learn``: in one call, since each call from
+    Python unpacks every array again (a batch fed by packets calls it once per step, run_block once per
+    step of its block). The pre traces see every source delivered at t: the sources of the input axons
+    (``ax_src[axons]``), then the batch's own and bound sources, copied into ``ext`` before ``step`` reuses
+    their buffer. ``S`` is ``step``'s argument tuple after (t, seed, axons, n_axons)."""
+    m = 0
+    if learning:
+        loop_src, loop_n = S[0], S[1]
+        for j in range(n_axons):
+            ext[j] = ax_src[axons[j]]
+        m = n_axons + loop_n[0]
+        ext[n_axons:m] = loop_src[: loop_n[0]]
+    n_spk = step(t, seed, axons, n_axons, *S)
+    if learning:
+        learn(t, seed, ext[:m], LT, LE, epoch, due)
+    return n_spk
+
+
+@njit(cache=True)
 def run_block(t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT, LE, epoch, due, spk_ptr, spk_out):
     """Up to ``n`` steps from t0 in one call, for a batch whose only input is a source known in advance
     (``in_src[in_ptr[s]:in_ptr[s+1]]``: the source's local ids firing at step t0 + s; ``port_src``: their
@@ -788,13 +808,9 @@ def run_block(t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT, LE, e
                 loop_src[m] = c
                 m += 1
         loop_n[0] = m
-        if learning:  # the pre traces see every delivered source: keep them before step() reuses loop_src
-            ext[:m] = loop_src[:m]
-        n_spk = step(t, seed, ext[:0], 0, *S)
+        n_spk = step_learn(t, seed, in_ptr[:0], 0, S, learning, in_ptr[:0], ext, LT, LE, epoch, due)
         base = spk_ptr[s]
         for j in range(n_spk):
             spk_out[base + j] = spk_buf[j]
         spk_ptr[s + 1] = base + n_spk
-        if learning:
-            learn(t, seed, ext[:m], LT, LE, epoch, due)
     return n
