@@ -159,9 +159,10 @@ FLOOD_S = 2.0
 
 
 def flood(intr: Intruder, s: zenoh.Session) -> None:
-    """Garbage as fast as this session can put it, for FLOOD_S, at one worker's key; the real envelopes
-    heard meanwhile show whether the mesh went on stepping."""
-    key = keys.spikes(intr.info.run_id, 0, 1)
+    """Garbage as fast as this session can put it, for FLOOD_S, under the key of a real pair of workers
+    (the placement decides which pairs are in contact); the real envelopes heard meanwhile show whether
+    the mesh went on stepping."""
+    key = intr.captured[0][0]
     pub = s.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
     before = _last_step(intr.captured)
     n, t_end = 0, time.monotonic() + FLOOD_S

@@ -5,10 +5,21 @@ import json
 import numpy as np
 import pytest
 
+from nets.slam.net.build import build_slam_network
 from neuromesh.bench.workloads import build
 from neuromesh.flat import flatten
 from neuromesh.mapping import CoreLimits, map_network
-from neuromesh.placement import PlacementError, auto_placement, core_load, load_placement, save_placement
+from neuromesh.model.compartment import Compartment
+from neuromesh.network import Network
+from neuromesh.placement import (
+    SLACK,
+    PlacementError,
+    _balanced_runs,
+    auto_placement,
+    core_load,
+    load_placement,
+    save_placement,
+)
 from neuromesh.report import format_report, resource_report
 from tests.netgen import random_network
 
@@ -20,7 +31,8 @@ def b1():
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 7])
-def test_auto_placement_is_contiguous_balanced_and_deterministic(b1, n):
+def test_where_every_core_talks_to_every_other_the_placement_is_balanced_contiguous_runs(b1, n):
+    """B1's random synapses link every pair of cores, so no placement has fewer pairs than the runs."""
     net, m = b1
     w = auto_placement(m, n)
     assert w.shape == (m.n_cores,) and set(w.tolist()) == set(range(n))
@@ -29,6 +41,54 @@ def test_auto_placement_is_contiguous_balanced_and_deterministic(b1, n):
     biggest_core = core_load(m).max()
     assert load.max() - load.min() <= 2 * biggest_core + 1e-9  # as even as whole cores allow
     np.testing.assert_array_equal(w, auto_placement(m, n))
+
+
+def pairs_in_contact(net: Network, m, worker_of_core: np.ndarray, source_worker: int = 0) -> set:
+    """Worker pairs that spikes flow between, read from the network's synapses (not from the placement
+    module's core graph): the input source is on ``source_worker``."""
+    flat = flatten(net)
+    w = np.append(worker_of_core, source_worker)
+    core = np.where(flat.is_input, m.n_cores, m.core_of)  # every input neuron: the source
+    a, b = w[core[flat.pre]], w[core[flat.post]]
+    return {(min(x, y), max(x, y)) for x, y in zip(a.tolist(), b.tolist(), strict=True) if x != y}
+
+
+def test_interleaved_independent_clusters_are_placed_one_per_worker():
+    """Two rings of three one-core groups, declared in turns (a1 b1 a2 b2 a3 b3), so the mapper's order
+    mixes them and balanced runs put both rings on both workers. Only ring a takes input. The search
+    swaps a core and leaves no pair of workers in contact: ring a with the source on worker 0."""
+    net = Network(name="rings", seed=1)
+    net.input("in", 4)
+    for i in range(3):
+        for ring in "ab":
+            net.group(f"{ring}{i}", 4, Compartment(vth=10, bias=1 if ring == "b" else 0))
+    for ring in "ab":
+        for i in range(3):
+            net.connect(f"{ring}{i}", f"{ring}{(i + 1) % 3}", w=20, kind="dense")
+    net.connect("in", "a0", w=20, kind="dense")
+    m = map_network(flatten(net), CoreLimits(max_cx=4))
+    assert m.n_cores == 6 and [g[0] for g in m.core_groups[:6]] == ["a0", "b0", "a1", "b1", "a2", "b2"]
+    runs = _balanced_runs(m, 2)
+    assert pairs_in_contact(net, m, runs) == {(0, 1)}
+    w = auto_placement(m, 2)
+    assert pairs_in_contact(net, m, w) == set()
+    assert [sorted(m.core_groups[c][0] for c in np.nonzero(w == k)[0]) for k in (0, 1)] == [
+        ["a0", "a1", "a2"], ["b0", "b1", "b2"]]  # fmt: skip
+
+
+@pytest.mark.parametrize("n", [4, 5])
+def test_slam_on_workers_has_fewer_pairs_in_contact_within_the_load_slack(n):
+    net = build_slam_network()
+    m = map_network(flatten(net))
+    runs, w = _balanced_runs(m, n), auto_placement(m, n)
+    before, after = pairs_in_contact(net, m, runs), pairs_in_contact(net, m, w)
+    assert len(after) < len(before) == n * (n - 1) // 2  # every pair talks in the runs
+    load = np.bincount(w, core_load(m), minlength=n)
+    assert load.min() > 0 and load.max() <= (1 + SLACK) * load.mean() + 1e-9
+    np.testing.assert_array_equal(w, auto_placement(m, n))  # deterministic
+    gw = auto_placement(m, n, source_worker=n)  # the gateway in a process of its own
+    assert set(gw.tolist()) == set(range(n))
+    assert len(pairs_in_contact(net, m, gw, source_worker=n)) <= len(pairs_in_contact(net, m, runs, source_worker=n))
 
 
 def test_auto_placement_refuses_more_workers_than_cores(b1):

@@ -149,7 +149,7 @@ class Launcher:
         self.flat = flatten(net)
         self.mapping = map_network(self.flat, self.limits)
         if placement is None:
-            self.placement = auto_placement(self.mapping, workers)
+            self.placement = auto_placement(self.mapping, workers, self.source_worker)
         else:
             self.placement = check_placement(placement, self.mapping, workers)
         self.plan = make_plan(self.mapping, self.placement, batching, self.source_worker)
