@@ -38,11 +38,18 @@ class SpikeSchedule:
         self.spikes[group] = (np.concatenate([old[0], steps]), np.concatenate([old[1], ids]))
 
     def gids_by_step(self, net: Network, steps: int) -> list[np.ndarray]:
-        """For t = 0..steps: the gids of the input neurons that spike at step t (unique, sorted)."""
-        per = [[] for _ in range(steps + 1)]
+        """For t = 0..steps: the gids of the input neurons that spike at step t (unique, sorted). One sort
+        of all spikes, not a Python loop over them: a 120 s SLAM input has 2.3M (0.72 s -> ~0.1 s)."""
+        t, g = [np.zeros(0, np.int64)], [np.zeros(0, np.int64)]
         for group, (st, ids) in self.spikes.items():
-            g = net.groups[group].gids(None, ids)
             keep = st <= steps
-            for t, gid in zip(st[keep].tolist(), g[keep].tolist(), strict=True):
-                per[t].append(gid)
-        return [np.unique(np.array(p, np.int64)) for p in per]
+            t.append(st[keep])
+            g.append(net.groups[group].gids(None, ids[keep]))
+        t, g = np.concatenate(t), np.concatenate(g)
+        order = np.lexsort((g, t))
+        t, g = t[order], g[order]
+        first = np.ones(len(t), bool)
+        first[1:] = (t[1:] != t[:-1]) | (g[1:] != g[:-1])
+        t, g = t[first], g[first]
+        cut = np.searchsorted(t, np.arange(steps + 2))
+        return [g[cut[i] : cut[i + 1]] for i in range(steps + 1)]

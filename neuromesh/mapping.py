@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .arrays import unique
 from .flat import Flat
 
 HEADER_BITS = 10
@@ -125,7 +126,7 @@ def _memory(pre: np.ndarray, conn: np.ndarray, bps: np.ndarray) -> tuple[int, in
     keys = pre * (len(bps) + 1) + conn
     uk, counts = np.unique(keys, return_counts=True)
     words = -(-(HEADER_BITS + counts * bps[uk % (len(bps) + 1)]) // 64)
-    return len(np.unique(pre)), int(words.sum()) * 64
+    return len(unique(pre)), int(words.sum()) * 64
 
 
 def map_network(flat: Flat, limits: CoreLimits | None = None) -> Mapping:
@@ -286,7 +287,7 @@ class _CoreFill:
         old = np.zeros(len(keys), np.int64)
         old[have] = self.counts[pos[have]]
         dbits = 64 * int((self._words(old + cnt, keys) - np.where(have, self._words(old, keys), 0)).sum())
-        new_src = np.unique(pre[self.stamp[pre] != self.core])
+        new_src = unique(pre[self.stamp[pre] != self.core])
         return keys, cnt, have, pos, dbits, new_src
 
     def with_(self, pre: np.ndarray, conn: np.ndarray) -> tuple[int, int]:
@@ -313,7 +314,7 @@ def _epochs(flat: Flat, post_root: np.ndarray) -> dict[int, int]:
     """Learning epoch of the plastic connections into each neuron (root gid -> t_epoch)."""
     out: dict[int, int] = {}
     for spec in flat.learning:
-        for r in np.unique(post_root[flat.conn == spec.conn]).tolist():
+        for r in unique(post_root[flat.conn == spec.conn]).tolist():
             if out.setdefault(r, spec.t_epoch) != spec.t_epoch:
                 raise MappingError(
                     f"neuron gid {r}: plastic connections with different t_epoch ({out[r]}, {spec.t_epoch}) target "

@@ -36,6 +36,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
+from neuromesh.arrays import unique
 from neuromesh.energy import PAPER, RAPL_ROOT, CpuEnergyMeter, LoihiEnergyModel, energy_by_group
 
 from . import decode
@@ -222,7 +223,7 @@ def snn_job(env: str, seed: int, duration: float | None, visual: bool = True, pl
         ]
         out["places"] = np.asarray(run.env.places)
         out["bounds"] = tuple(run.env.bounds)
-        out["places_visited"] = int(len(np.unique(rec.place_at(rec.scan_t))))
+        out["places_visited"] = int(len(unique(rec.place_at(rec.scan_t))))
     return out
 
 

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from neuromesh.arrays import unique
 from neuromesh.gateway.gateway import GatewaySource, SensorGateway
 from neuromesh.gateway.recording import Recording
 from neuromesh.gateway.streams import LiveStreams
@@ -167,7 +168,7 @@ def _schedule(net, gateway: SensorGateway, steps: int) -> SpikeSchedule:
     sched = SpikeSchedule()
     group_of = net.group_of_gid(gids)
     names = list(net.groups)
-    for gi in np.unique(group_of).tolist():
+    for gi in unique(group_of).tolist():
         g = net.groups[names[gi]]
         m = group_of == gi
         sched.add(net, g.name, st[m], gids[m] - g.base)

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..arrays import unique
 from ..flat import P, flatten
 from ..inputs import SpikeSchedule
 from ..network import Network
@@ -42,7 +43,7 @@ def _prototype(flat, gids: np.ndarray) -> tuple[int, int, int]:
     for row, want in (("bias", 0), ("refract", 1), ("child_a", -1), ("noise_target", 0)):
         if (prm[P[row]] != want).any():
             raise ValueError(f"numpy reference: every neuron needs {row} = {want}")
-    du, dv, vth = (np.unique(prm[P[k]]) for k in ("du", "dv", "vth"))
+    du, dv, vth = (unique(prm[P[k]]) for k in ("du", "dv", "vth"))
     if len(du) != 1 or len(dv) != 1 or len(vth) != 1:
         raise ValueError("numpy reference: every neuron must share du, dv and vth")
     return int(du[0]), int(dv[0]), int(vth[0])

@@ -22,6 +22,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ..arrays import unique
 from ..flat import Flat, P
 from ..mapping import Mapping, tile_xy
 from ..model import fixedpoint as fx
@@ -169,7 +170,7 @@ class CoreBatch:
         here = np.zeros(mapping.n_total, bool)
         here[cores] = True
         internal = here[dst]  # delivered from the soma's source range next step (soma_src), not routed
-        self.outbox = Outbox(np.unique(dst[~internal]).tolist())
+        self.outbox = Outbox(unique(dst[~internal]).tolist())
         # per soma: its number of routes (spike messages per spike) and their tile hops east-west / north-south
         src_xy = tile_xy(mapping.core_of[self.gids])
         dst_xy = tile_xy(dst)

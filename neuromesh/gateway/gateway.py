@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..arrays import unique
 from ..mapping import Mapping
 from ..network import Network
 from ..runtime.source import Source
@@ -239,7 +240,7 @@ class SensorGateway:
             for ph in phases:
                 on = np.nonzero(fresh & (phase == ph))[0]
                 group = c.phase_groups.get((role, ph), g[role])
-                for scan in np.unique(k[on]).tolist():
+                for scan in unique(k[on]).tolist():
                     offs = on[k[on] == scan]
                     ids = self._encoded[int(idx[scan])][role]
                     emit(group, np.repeat(offs, len(ids)), np.tile(ids, len(offs)))
@@ -261,7 +262,7 @@ class SensorGateway:
         for group, parts in out.items():
             offs = np.concatenate([o for o, _ in parts])
             ids = np.concatenate([i for _, i in parts])
-            key = np.unique(offs * self.net.groups[group].n + ids)  # sorted by step, then id; pulses may overlap
+            key = unique(offs * self.net.groups[group].n + ids)  # sorted by step, then id; pulses may overlap
             result[group] = (key // self.net.groups[group].n, key % self.net.groups[group].n)
         return result
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..arrays import unique
 from ..network import Probe
 from .frames import TraceFormatError, pack_array, small_int, unpack_array
 
@@ -185,7 +186,7 @@ def merge_counters(parts: list[Part], n_cores: int, end: int | None = None) -> C
         link = np.concatenate([c.link_counters for c in cs])[keep]
         core = np.concatenate([c.core_counters for c in cs])[keep] if cs[0].core_counters is not None else None
         per.append((p, steps[keep], link, core))
-    steps = np.unique(np.concatenate([s for _, s, _, _ in per]))
+    steps = unique(np.concatenate([s for _, s, _, _ in per]))
     width = max((cc.shape[2] for *_, cc in per if cc is not None), default=len(CORE_COUNTERS))
     core = np.full((len(steps), n_cores, width), -1, np.int64)
     link = np.full((len(steps), len(per), len(LINK_COUNTERS)), -1, np.int64)
