@@ -134,8 +134,9 @@ def test_every_table_number_is_in_results_json(report_dir):
     missing, checked = _missing(md, values)
     assert not missing, missing
     assert checked > 50  # the tables were actually read
-    # and the check does catch a number that is not there
-    assert len(_missing(["| row | 12345.6 | 7.77e+09 ± 1.23e+09 | 42.1 mJ |"], values)[0]) == 4
+    # and the check does catch numbers that are not there (far outside anything the report measures; a
+    # plain "42.1 mJ" once matched a measured energy within its rounding, by chance)
+    assert len(_missing(["| row | 1.23e+15 | 7.77e+19 ± 1.23e+19 | -4.21e+20 mJ |"], values)[0]) == 4
 
 
 def test_place_truth_is_the_visible_occupancy_on_the_place_window():
