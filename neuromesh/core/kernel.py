@@ -764,11 +764,12 @@ def learn(t, seed, srcs, LT, LE, epoch, due):
 
 @njit(cache=True)
 def step_learn(t, seed, axons, n_axons, S, learning, ax_src, ext, LT, LE, epoch, due):
-    """``step`` and then, for a batch with plastic synapses, ``learn``: in one call, since each call from
-    Python unpacks every array again (a batch fed by packets calls it once per step, run_block once per
-    step of its block). The pre traces see every source delivered at t: the sources of the input axons
-    (``ax_src[axons]``), then the batch's own and bound sources, copied into ``ext`` before ``step`` reuses
-    their buffer. ``S`` is ``step``'s argument tuple after (t, seed, axons, n_axons)."""
+    """``step`` and then ``learn``, for a batch with plastic synapses fed by packets (a mesh worker's): in
+    one call, since each call from Python unpacks every array again. The pre traces see every source
+    delivered at t: the sources of the input axons (``ax_src[axons]``), then the batch's own sources,
+    copied into ``ext`` before ``step`` reuses their buffer. ``S`` is ``step``'s argument tuple after (t,
+    seed, axons, n_axons). run_block keeps its own step-then-learn: calling this from it, even inlined,
+    slowed B3 from ~500k to ~360k steps/s."""
     m = 0
     if learning:
         loop_src, loop_n = S[0], S[1]
@@ -808,9 +809,13 @@ def run_block(t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT, LE, e
                 loop_src[m] = c
                 m += 1
         loop_n[0] = m
-        n_spk = step_learn(t, seed, in_ptr[:0], 0, S, learning, in_ptr[:0], ext, LT, LE, epoch, due)
+        if learning:  # the pre traces see every delivered source: keep them before step() reuses loop_src
+            ext[:m] = loop_src[:m]
+        n_spk = step(t, seed, ext[:0], 0, *S)
         base = spk_ptr[s]
         for j in range(n_spk):
             spk_out[base + j] = spk_buf[j]
         spk_ptr[s + 1] = base + n_spk
+        if learning:
+            learn(t, seed, ext[:m], LT, LE, epoch, due)
     return n
