@@ -39,7 +39,7 @@ class SpikeSchedule:
 
     def gids_by_step(self, net: Network, steps: int) -> list[np.ndarray]:
         """For t = 0..steps: the gids of the input neurons that spike at step t (unique, sorted). One sort
-        of all spikes, not a Python loop over them: a 120 s SLAM input has 2.3M (0.72 s -> ~0.1 s)."""
+        of all spikes, not a Python loop over them: a 120 s SLAM input has 2.3M (0.72 s -> 0.24 s)."""
         t, g = [np.zeros(0, np.int64)], [np.zeros(0, np.int64)]
         for group, (st, ids) in self.spikes.items():
             keep = st <= steps

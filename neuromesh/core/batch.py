@@ -215,7 +215,7 @@ class CoreBatch:
         self.counters = np.zeros((len(cores), K.N_COUNTERS), np.int64)
         self._learning = L = _LearningState(flat, self, syn, src) if flat.learning and len(syn) else None
         self._block_learning = (L.lt_args, L.le_args, L.epoch, L.due) if L else _NO_LEARNING
-        self._ext = np.zeros(len(self.loop_src), np.int64)  # the sources delivered at a step (step_learn)
+        self._ext = np.zeros(len(self.loop_src), np.int64)  # the sources delivered at a step (for learning)
         # where the batch may be cut into parts: word boundaries that no dendritic tree crosses
         cross = np.zeros(n + 2, np.int64)
         np.add.at(cross, child + 1, 1)  # a child i and its parent j > i: boundaries i+1 .. j are crossed
@@ -356,8 +356,8 @@ class CoreBatch:
             if n + len(self.loop_src) > len(self._ext):
                 self._ext = np.zeros(2 * n + len(self.loop_src), np.int64)
             lt, le, epoch, due = self._block_learning
-            self.n_spk = K.step_learn(t, self.seed, axons, n, self._step_args, True, self._ax_src, self._ext, lt, le,
-                                      epoch, due)  # fmt: skip
+            self.n_spk = K.step_learn(t, self.seed, axons, n, self._step_args, self._ax_src, self._ext, lt, le, epoch,
+                                      due)  # fmt: skip
         return self.outbox.packets(t, self.slot_ptr, self.out_buf)
 
     # ------------------------------------------------------------------ views for probes

@@ -763,23 +763,20 @@ def learn(t, seed, srcs, LT, LE, epoch, due):
 
 
 @njit(cache=True)
-def step_learn(t, seed, axons, n_axons, S, learning, ax_src, ext, LT, LE, epoch, due):
+def step_learn(t, seed, axons, n_axons, S, ax_src, ext, LT, LE, epoch, due):
     """``step`` and then ``learn``, for a batch with plastic synapses fed by packets (a mesh worker's): in
     one call, since each call from Python unpacks every array again. The pre traces see every source
     delivered at t: the sources of the input axons (``ax_src[axons]``), then the batch's own sources,
     copied into ``ext`` before ``step`` reuses their buffer. ``S`` is ``step``'s argument tuple after (t,
     seed, axons, n_axons). run_block keeps its own step-then-learn: calling this from it, even inlined,
     slowed B3 from ~500k to ~360k steps/s."""
-    m = 0
-    if learning:
-        loop_src, loop_n = S[0], S[1]
-        for j in range(n_axons):
-            ext[j] = ax_src[axons[j]]
-        m = n_axons + loop_n[0]
-        ext[n_axons:m] = loop_src[: loop_n[0]]
+    loop_src, loop_n = S[0], S[1]
+    for j in range(n_axons):
+        ext[j] = ax_src[axons[j]]
+    m = n_axons + loop_n[0]
+    ext[n_axons:m] = loop_src[: loop_n[0]]
     n_spk = step(t, seed, axons, n_axons, *S)
-    if learning:
-        learn(t, seed, ext[:m], LT, LE, epoch, due)
+    learn(t, seed, ext[:m], LT, LE, epoch, due)
     return n_spk
 
 
