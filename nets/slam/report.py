@@ -43,6 +43,7 @@ from . import decode
 from .baselines import heading_error, run_baseline
 from .baselines.common import GRID_CELLS, GRID_EXTENT
 from .net.params import SlamParams
+from .run import check_duration
 from .world.geometry import Environment, load_environment, rasterise
 from .world.sim import SimConfig, simulate
 
@@ -82,8 +83,9 @@ class ReportConfig:
         self.envs = tuple(str(e) for e in self.envs)
         if self.seeds < 1:
             raise ValueError(f"seeds must be >= 1, got {self.seeds}")
-        if not (math.isfinite(self.duration) and self.duration > 0):
-            raise ValueError(f"duration must be a positive number of seconds, got {self.duration}")
+        check_duration(self.duration)
+        if self.maze_duration is not None:
+            check_duration(self.maze_duration, what="maze_duration")
         if not self.envs:
             raise ValueError("no environments")
         for e in self.envs:

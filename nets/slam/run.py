@@ -15,6 +15,7 @@ from neuromesh.gateway.gateway import GatewaySource, SensorGateway
 from neuromesh.gateway.recording import Recording
 from neuromesh.gateway.streams import LiveStreams
 from neuromesh.inputs import SpikeSchedule
+from neuromesh.machine import physical_memory
 from neuromesh.runtime.local import RunResult, run_local, warm_up
 
 from . import decode
@@ -25,6 +26,26 @@ from .world.geometry import Environment, load_environment, rasterise
 from .world.sim import SimConfig, simulate
 
 GROUPS = ("hd", "t_up", "t_down", "border", "border_free", "map", "map_free", "ol", "iol", "bi")
+
+# A run keeps every recorded spike in memory for its decoders (and a merged copy of them at the end), so its
+# peak memory grows with its length: measured 320 MB at 30 s and 643 MB at 120 s of env 2 with every group
+# recorded (the CLI's run), ~3.6 MB per robot-second over ~210 MB of compiled kernels and network.
+MEMORY_BASE_B, MEMORY_PER_S_B = 210e6, 3.6e6
+
+
+def check_duration(duration_s: float, window_s: float = 0.1, what: str = "duration") -> None:
+    """Refuse, before anything runs, a run too short to decode (under one heading window: no estimate at
+    all) or one whose records cannot fit in this machine's memory (it would die of it near the end, with
+    nothing written)."""
+    if not (np.isfinite(duration_s) and duration_s >= window_s):
+        raise ValueError(f"{what} must be a finite number of seconds, at least the heading decoder's window "
+                         f"({window_s:g} s), got {duration_s:g}")  # fmt: skip
+    need = MEMORY_BASE_B + MEMORY_PER_S_B * duration_s
+    have = physical_memory()
+    if have is not None and need > have:
+        raise ValueError(f"{what} {duration_s:g} s: a run keeps every spike for its decoders, about "
+                         f"{need / 1e9:.1f} GB for this long, and this machine has {have / 1e9:.1f} GB; "
+                         f"split it into runs under {(have - MEMORY_BASE_B) / MEMORY_PER_S_B:.0f} s")  # fmt: skip
 
 
 @dataclass
@@ -91,12 +112,16 @@ def run_slam(
     if live is not None:
         if duration is None:
             raise ValueError("a live run needs a duration")
+        check_duration(duration, window_s)
         recording = live
     elif recording is None:
         if environment is None:
             raise ValueError("run_slam needs an environment to simulate or a recording")
         sim = replace(sim or SimConfig(), duration=duration) if duration is not None else (sim or SimConfig())
+        check_duration(sim.resolved_duration(len(environment.places)), window_s)
         recording = simulate(environment, sim, seed=seed)
+    else:
+        check_duration(recording.duration, window_s)
     place_ids = getattr(recording, "place_id", None)
     n_places = len(environment.places) if environment is not None else (
         int(place_ids.max()) + 1 if place_ids is not None else 1)  # fmt: skip

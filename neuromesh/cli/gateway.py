@@ -46,13 +46,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from nets.slam.plots import write_all
-    from nets.slam.run import run_slam
+    from nets.slam.run import check_duration, run_slam
     from neuromesh.cli.slam import Progress
     from neuromesh.gateway.ros.live import ROUTER_ENDPOINT, Ros2LiveSource
     from neuromesh.gateway.streams import LiveStreams
 
     streams = LiveStreams()
     try:
+        check_duration(args.duration)
+        if args.out.exists() and not args.out.is_dir():
+            raise ValueError(f"--out {args.out}: exists and is not a directory")
         source = Ros2LiveSource(
             on_odom=streams.push_odom,
             on_scan=streams.push_scan,
@@ -71,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"neuromesh gateway: {e}", file=sys.stderr)
         return 2
     progress = Progress(int(round(args.duration / 0.001)))
-    with source.start():
+    with source:
         print(f"neuromesh gateway: listening on ROS 2 domain {args.domain} ({args.mode}), running "
               f"{args.duration:g} s", file=sys.stderr)  # fmt: skip
         run_ = run_slam(None, duration=args.duration, live=streams, visual=not args.no_visual, record_all=True,

@@ -94,31 +94,32 @@ def _read_bag(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     from nets.slam.plots import write_all
-    from nets.slam.run import run_slam
+    from nets.slam.run import check_duration, run_slam
     from nets.slam.world.envfile import InvalidEnvironment
+    from nets.slam.world.geometry import load_environment
+    from nets.slam.world.sim import SimConfig
     from neuromesh.trace.run import check_new_run_dir
 
     recording = None
+    duration = args.duration
     try:
-        from nets.slam.world.geometry import load_environment
-
         env = args.env or (None if args.bag is not None else "2")
-        if env is not None:
-            load_environment(env)
+        world = None if env is None else load_environment(env)
+        if args.out.exists() and not args.out.is_dir():
+            raise NotADirectoryError(f"--out {args.out}: exists and is not a directory")
         if args.trace:  # the metrics and plots may be written again, a trace may not
             check_new_run_dir(args.out)
         if args.bag is not None:
             recording = _read_bag(args)
+        robot_s = recording.duration if recording is not None else (
+            SimConfig(duration=duration).resolved_duration(len(world.places)))  # fmt: skip
+        check_duration(robot_s)
+        args.out.mkdir(parents=True, exist_ok=True)
     except (InvalidEnvironment, OSError, ValueError) as e:  # FileExistsError is an OSError
         print(f"neuromesh slam: {e}", file=sys.stderr)
         return 2
-    args.out.mkdir(parents=True, exist_ok=True)
-    duration = args.duration
     print(f"neuromesh slam: {'bag ' + str(args.bag) if args.bag else 'environment ' + env}, seed {args.seed}, "
           f"{'odometry only' if args.no_visual else 'visual correction on'}", file=sys.stderr)  # fmt: skip
-    from nets.slam.world.sim import SimConfig
-
-    robot_s = recording.duration if recording is not None else (duration or SimConfig().duration or 120)
     steps_hint = int(round(robot_s / 0.001))
     progress = Progress(steps_hint, enabled=not args.quiet)
     if not args.quiet and args.workers == 1 and not args.gateway_process:

@@ -28,8 +28,12 @@ from nets.slam.world.geometry import Environment, load_environment
 from nets.slam.world.profiles import make_profile
 from nets.slam.world.sensors import DepthCameraConfig, OdometryConfig, measure_depth, measure_odometry
 from neuromesh.gateway.recording import Recording, wrap_angle
+from neuromesh.machine import physical_memory
 
 PAPER_DURATION = 120.0  # s, the paper's runs
+# `neuromesh sim` peaked at 126 MB for 60 s and 556 MB for 6000 s of env 2 (every frame, and arrays on the
+# 1 ms tick): ~72 KB per simulated second
+SIM_BYTES_PER_S = 75e3
 # Order of the child seed streams; append new sources at the end so existing streams keep their draws.
 _STREAMS = ("odom_scale", "odom_bias", "odom_noise", "depth_noise", "depth_dropout")
 
@@ -101,6 +105,10 @@ def simulate(env: Environment | str, config: SimConfig | None = None, seed: int 
     rngs = {name: np.random.default_rng(child) for name, child in zip(_STREAMS, children, strict=True)}
 
     duration = cfg.resolved_duration(len(env.places))
+    need, have = SIM_BYTES_PER_S * duration, physical_memory()
+    if have is not None and need > have:
+        raise ValueError(f"SimConfig.duration {duration:g} s: the simulator holds every frame in memory, about "
+                         f"{need / 1e9:.1f} GB for this long, and this machine has {have / 1e9:.1f} GB")  # fmt: skip
     n_ticks = int(round(duration / cfg.tick))
     profile = make_profile(cfg.profile, cfg.omega, duration)
 
