@@ -54,3 +54,22 @@ def test_bag_options_without_a_bag_are_refused_before_simulating(tmp_path, capsy
         assert main(["sim", "--env", "1", "--duration", "2", "--out", str(out), *extra]) == 2
         assert "give --to-bag too" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_laserscan_bag_carries_the_simulated_scanner_exactly(tmp_path):
+    """--depth-as scan simulates a scanner with evenly spaced rays over the camera's field of view (a LaserScan
+    cannot carry a pinhole camera's columns); read back, the bag holds the same rays and ranges."""
+    from neuromesh.gateway.ros import read_bag
+
+    out, bag = tmp_path / "e2.npz", tmp_path / "e2_ros2"
+    args = ["sim", "--env", "2", "--duration", "2", "--out", str(out), "--to-bag", str(bag)]
+    assert main([*args, "--format", "mcap", "--depth-as", "scan"]) == 0
+    rec, back = Recording.load(out), read_bag(bag, gt_topic="/odom")
+    half = np.radians(30.0)
+    np.testing.assert_allclose(rec.ray_bearings, -half + (np.arange(64) + 0.5) * 2 * half / 64, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(back.ray_bearings, rec.ray_bearings, rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(back.scans, rec.scans.astype(np.float32))
+    # the default stays the pinhole camera, whose columns are uniform in tan(bearing)
+    assert main(["sim", "--env", "2", "--duration", "2", "--out", str(tmp_path / "p.npz")]) == 0
+    tan = np.tan(Recording.load(tmp_path / "p.npz").ray_bearings)
+    np.testing.assert_allclose(np.diff(tan), np.diff(tan)[0], rtol=1e-9)

@@ -41,11 +41,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with --to-bag: the bag format (default ros1)")  # fmt: skip
     parser.add_argument("--depth-as", choices=("image", "scan"), default=None,
                         help="with --to-bag: depth as a one-row depth Image + CameraInfo (the simulated pinhole "
-                             "camera, the default) or a LaserScan (needs evenly spaced rays)")  # fmt: skip
+                             "camera, the default) or a LaserScan (the simulator then models a scanner: the "
+                             "same field of view, rays evenly spaced)")  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
     from nets.slam.world import InvalidEnvironment, SimConfig, load_environment, simulate
+    from nets.slam.world.sensors import DepthCameraConfig
 
     if not args.to_bag and (args.format or args.depth_as):
         print("neuromesh sim: error: --format and --depth-as describe the bag: give --to-bag too", file=sys.stderr)
@@ -53,7 +55,8 @@ def run(args: argparse.Namespace) -> int:
     fmt, depth_as = args.format or "ros1", args.depth_as or "image"
     try:
         env = load_environment(args.env)
-        config = SimConfig(duration=args.duration, profile=args.profile)
+        camera = DepthCameraConfig(rays="uniform" if depth_as == "scan" else "pinhole")
+        config = SimConfig(duration=args.duration, profile=args.profile, camera=camera)
         rec = simulate(env, config, seed=args.seed)
     except (InvalidEnvironment, ValueError) as e:
         print(f"neuromesh sim: error: {e}", file=sys.stderr)

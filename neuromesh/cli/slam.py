@@ -132,9 +132,10 @@ def run(args: argparse.Namespace) -> int:
     (args.out / "metrics.json").write_text(json.dumps(run_.metrics, indent=2))
     paths = write_all(run_, args.out)
     m = run_.metrics
-    print(f"  heading error mean {m.get('heading_error_mean_deg', float('nan')):.2f} deg "
-          f"(std {m.get('heading_error_std_deg', float('nan')):.2f}, final "
-          f"{m.get('heading_error_final_deg', float('nan')):.2f}); map IoU {m['map_iou']:.2f}; "
+    heading = (f"heading error mean {m['heading_error_mean_deg']:.2f} deg (std {m['heading_error_std_deg']:.2f}, "
+               f"final {m['heading_error_final_deg']:.2f})" if "heading_error_mean_deg" in m
+               else "heading not scored (no ground truth: --gt-topic names a bag's)")  # fmt: skip
+    print(f"  {heading}; map IoU {m['map_iou']:.2f}; "
           f"BI vs optimal: mean {m['bi_mean_diff_deg']:.2f} deg, std {m['bi_std_diff_deg']:.2f} deg; "
           f"{m['steps_per_s']:.0f} steps/s ({m['realtime_factor']:.1f}x real time; {m['setup_s']:.1f} s to start)",
           file=sys.stderr)  # fmt: skip

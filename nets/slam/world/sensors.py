@@ -22,7 +22,8 @@ import numpy as np
 
 @dataclass(frozen=True)
 class DepthCameraConfig:
-    """A depth camera reduced to one scanline of ``n_rays`` pinhole columns."""
+    """A depth camera reduced to one scanline of ``n_rays`` pinhole columns, or (``rays="uniform"``) a
+    scanner whose rays are evenly spaced over the same field of view, as a LaserScan carries them."""
 
     fov_deg: float = 60.0  # horizontal field of view (the lab's Gazebo TurtleBot Kinect)
     n_rays: int = 64  # columns kept from the (e.g. 640-wide) image
@@ -34,11 +35,14 @@ class DepthCameraConfig:
     noise_z0: float = 0.4  # m
     dropout: float = 0.01  # probability that a ray returns nothing (NaN)
     offset: float = 0.0  # m, camera ahead of the rotation centre along the heading (TurtleBot ~0.1)
+    rays: str = "pinhole"  # "pinhole": uniform in tan(bearing), image columns; "uniform": uniform in bearing
 
     def validate(self) -> None:
         _positive("camera.fov_deg", self.fov_deg)
         if not self.fov_deg < 180.0:
             raise ValueError(f"SimConfig.camera.fov_deg must be < 180 for a pinhole camera, got {self.fov_deg}")
+        if self.rays not in ("pinhole", "uniform"):
+            raise ValueError(f"SimConfig.camera.rays must be 'pinhole' or 'uniform', got {self.rays!r}")
         if not (isinstance(self.n_rays, int) and self.n_rays >= 1):
             raise ValueError(f"SimConfig.camera.n_rays must be an integer >= 1, got {self.n_rays!r}")
         _positive("camera.rate", self.rate)
@@ -54,10 +58,12 @@ class DepthCameraConfig:
             raise ValueError(f"SimConfig.camera.dropout must be a probability in [0, 1], got {self.dropout}")
 
     def bearings(self) -> np.ndarray:
-        """Egocentric bearing of each column (rad, CCW positive, ascending): pixel centres of a pinhole
-        camera, so the spacing is uniform in tan(bearing), not in bearing."""
+        """Egocentric bearing of each ray (rad, CCW positive, ascending), at the centres of ``n_rays`` equal
+        cells across the field of view: for a pinhole camera the cells are pixel columns, so the spacing is
+        uniform in tan(bearing), not in bearing."""
         u = (2 * np.arange(self.n_rays) + 1) / self.n_rays - 1.0
-        return np.arctan(np.tan(np.radians(self.fov_deg) / 2) * u)
+        half = np.radians(self.fov_deg) / 2
+        return np.arctan(np.tan(half) * u) if self.rays == "pinhole" else half * u
 
     def sigma(self, z: np.ndarray) -> np.ndarray:
         """Axial depth noise standard deviation (m) at axial depth z (m)."""
