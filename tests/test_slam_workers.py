@@ -1,12 +1,14 @@
 """The SLAM run split over worker processes (a real loopback zenoh mesh) spikes exactly as in one, with
 the gateway's spikes shipped in the job or encoded live by a gateway process of its own."""
 
+import json
 import time
 
 import numpy as np
 import pytest
 
 from nets.slam.run import run_slam
+from neuromesh.cli import main
 
 
 @pytest.fixture(scope="module")
@@ -43,3 +45,14 @@ def test_realtime_pacing_follows_the_clock_and_changes_nothing():
     for g in ("hd", "ol", "bi"):
         np.testing.assert_array_equal(free.result[f"{g}:spikes"].spike_steps, paced.result[f"{g}:spikes"].spike_steps)
         np.testing.assert_array_equal(free.result[f"{g}:spikes"].spike_ids, paced.result[f"{g}:spikes"].spike_ids)
+
+
+def test_realtime_on_workers_is_paced_by_a_gateway_process(tmp_path, capsys):
+    """A plain mesh run ships the gateway's spikes with the job and has no clock, so realtime there needs the
+    gateway's own process; the library refuses the combination, the command switches it on and is paced."""
+    with pytest.raises(ValueError, match="realtime on worker processes needs gateway_process"):
+        run_slam("2", 0, 0.5, workers=2, realtime=True)
+    assert main(["slam", "--duration", "1.5", "--workers", "2", "--realtime", "--quiet", "--out", str(tmp_path)]) == 0
+    assert "pacing the mesh" in capsys.readouterr().err
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["steps"] == 1500 and m["wall_s"] >= 1.5 * 0.98, m  # one step per millisecond, no faster

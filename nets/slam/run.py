@@ -158,6 +158,9 @@ def run_slam(
     if workers > 1 or gateway_process:
         if live is not None:
             raise ValueError("a live run uses one process; use workers=1")
+        if realtime and not gateway_process:
+            raise ValueError("realtime on worker processes needs gateway_process=True: the gateway's process "
+                             "paces the mesh (the shipped schedule of a plain mesh run has no clock)")  # fmt: skip
         from neuromesh.runtime.launcher import run_processes
 
         if gateway_process:

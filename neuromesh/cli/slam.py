@@ -43,7 +43,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gateway-process", action="store_true",
                         help="run the sensor gateway in a process of its own, publishing into the mesh")  # fmt: skip
     parser.add_argument("--realtime", action="store_true",
-                        help="pace the gateway by the wall clock (1 ms per step), as for a live robot")  # fmt: skip
+                        help="pace the gateway by the wall clock (1 ms per step), as for a live robot; with "
+                             "--workers it implies --gateway-process, whose gateway paces the mesh")  # fmt: skip
     parser.add_argument("--trace", action="store_true", help="record the spikes of every group into DIR")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
     bag = parser.add_argument_group("recorded data (ROS 1 .bag, ROS 2 sqlite3 / mcap) instead of the simulator")
@@ -120,6 +121,9 @@ def run(args: argparse.Namespace) -> int:
         return 2
     print(f"neuromesh slam: {'bag ' + str(args.bag) if args.bag else 'environment ' + env}, seed {args.seed}, "
           f"{'odometry only' if args.no_visual else 'visual correction on'}", file=sys.stderr)  # fmt: skip
+    if args.realtime and args.workers > 1 and not args.gateway_process:
+        args.gateway_process = True
+        print("  the gateway runs in a process of its own, pacing the mesh (--realtime)", file=sys.stderr)
     steps_hint = int(round(robot_s / 0.001))
     progress = Progress(steps_hint, enabled=not args.quiet)
     if not args.quiet and args.workers == 1 and not args.gateway_process:
