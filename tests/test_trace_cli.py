@@ -137,7 +137,7 @@ def _bad_runs(tmp_path, run_dir):
         (["info", corrupt], "fails its checksum and is not the last (corrupt)"),
         (["raster", run_dir, "--group", "nope"], "no group 'nope'"),
         (["rates", run_dir, "--group", "g0", "--from", 1, "--to", 99999], "window 1-99999 is outside"),
-        (["raster", run_dir, "--group", "g0", "--from", 30, "--to", 10], "window 30-10 is outside"),
+        (["raster", run_dir, "--group", "g0", "--from", 30, "--to", 10], "--from 30 is after --to 10"),
         (["raster", run_dir, "--group", "g0", "--ids", "0:999"], "ids 0:999 are outside group 'g0'"),
         (["state", run_dir, "--group", "in", "--var", "v"], "has no probe 'in:v'"),
         (["rates", run_dir, "--group", "g0", "--bin", 0], "--bin must be a positive number"),

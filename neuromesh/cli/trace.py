@@ -102,7 +102,9 @@ def _window(tr: Trace, t0: int | None, t1: int | None) -> tuple[int, int]:
         raise TraceError(f"run {tr.run_id} holds no complete step ({'; '.join(tr.ends())})")
     lo, hi = tr.first_step, tr.end_step
     t0, t1 = lo if t0 is None else t0, hi if t1 is None else t1
-    if t0 > t1 or t0 < lo or t1 > hi:
+    if t0 > t1:
+        raise TraceError(f"window {t0}-{t1} is empty: --from {t0} is after --to {t1}")
+    if t0 < lo or t1 > hi:
         raise TraceError(f"window {t0}-{t1} is outside run {tr.run_id}'s recorded steps {lo}-{hi}")
     return t0, t1
 
