@@ -143,3 +143,14 @@ def test_a_killed_launcher_leaves_no_worker_behind(tmp_path):
     assert left == [], "workers outlived their launcher"
     for k in range(3):
         assert "the launcher is gone" in (out / f"worker-{k}.log").read_text()
+
+
+def test_the_launcher_hears_worker_0s_progress():
+    """Worker 0 reports its last completed step about twice a second; the launcher passes each report to
+    on_step, then the final count once the run is in: the progress line of `neuromesh run` and `slam`."""
+    seen = []
+    steps = 20000  # several seconds at the barrier's pace on two workers
+    r = run_processes(chain_net(), steps, workers=2, limits=LIMITS, on_step=seen.append)
+    assert r.ok and seen[-1] == steps
+    assert seen == sorted(seen) and all(0 <= t <= steps for t in seen)
+    assert any(0 < t < steps for t in seen), seen  # reports while stepping, not only the end

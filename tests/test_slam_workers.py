@@ -2,12 +2,17 @@
 the gateway's spikes shipped in the job or encoded live by a gateway process of its own."""
 
 import json
+import os
+import signal
+import subprocess
+import sys
 import time
 
 import numpy as np
 import pytest
 
 from nets.slam.run import run_slam
+from neuromesh import trace
 from neuromesh.cli import main
 
 
@@ -56,3 +61,29 @@ def test_realtime_on_workers_is_paced_by_a_gateway_process(tmp_path, capsys):
     assert "pacing the mesh" in capsys.readouterr().err
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["steps"] == 1500 and m["wall_s"] >= 1.5 * 0.98, m  # one step per millisecond, no faster
+
+
+def test_a_lost_worker_ends_the_command_in_one_message_and_keeps_the_trace(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-c", "import sys; from neuromesh.cli import main; sys.exit(main())", "slam",
+           "--duration", "60", "--workers", "2", "--trace", "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 120
+        while not ((out / "worker-1.log").exists() and b"stepping" in (out / "worker-1.log").read_bytes()):
+            assert proc.poll() is None and time.monotonic() < deadline, "the mesh never stepped"
+            time.sleep(0.05)
+        time.sleep(1.0)
+        os.kill(json.loads((out / "mesh.json").read_text())["pids"]["1"], signal.SIGKILL)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    err = err.decode()
+    assert proc.returncode == 1 and "Traceback" not in err, err[-3000:]
+    assert "neuromesh slam: run " in err and "worker 1 " in err and "lost" in err, err[-3000:]
+    assert f"the trace up to the failure is in {out}" in err
+    tr = trace.open(out)
+    assert tr.status == "failed" and 0 < tr.end_step < 60000
+    steps, _ = tr.spikes("hd")
+    assert len(steps) > 0 and steps.max() <= tr.end_step

@@ -168,10 +168,10 @@ def run_slam(
                 recording.save(Path(tmp) / "recording.npz")
                 spec = replace(spec, recording=str(Path(tmp) / "recording.npz"))
                 result = run_processes(net, steps, workers=workers, source=FACTORY, gateway_worker=True,
-                                       env=spec.to_env(), out_dir=trace_dir)  # fmt: skip
+                                       env=spec.to_env(), out_dir=trace_dir, on_step=on_step)  # fmt: skip
         else:
             result = run_processes(net, steps, workers=workers, schedule=_schedule(net, gateway, steps),
-                                   out_dir=trace_dir)  # fmt: skip
+                                   out_dir=trace_dir, on_step=on_step)  # fmt: skip
     else:
         kw = {"trace_dir": trace_dir} if trace_dir is not None else {}
         result = run_local(net, steps, source=lambda m: GatewaySource(m, net.n_gids, gateway, realtime=spec.realtime),

@@ -47,7 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from nets.slam.plots import write_all
     from nets.slam.run import check_duration, run_slam
-    from neuromesh.cli.slam import Progress
+    from neuromesh.cli.progress import Progress
     from neuromesh.gateway.ros.live import ROUTER_ENDPOINT, Ros2LiveSource
     from neuromesh.gateway.streams import LiveStreams
 

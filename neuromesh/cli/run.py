@@ -29,6 +29,7 @@ import numpy as np
 
 from ..transport.zenoh_config import DEFAULT_LEASE_MS
 from . import POSITIVE
+from .progress import Progress
 
 RANGES = {"workers": 1, "steps": 0, "max_cx": 1, "lease_ms": 1, "step_timeout": POSITIVE, "threads": 1}
 
@@ -38,6 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("netfile", type=Path, help="a network file (neuromesh.netfile.save)")
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--steps", type=int, required=True)
+    parser.add_argument("--quiet", action="store_true", help="no progress line")
     parser.add_argument("--out", type=Path, required=True, help="the run directory (created; must not hold a run)")
     parser.add_argument(
         "--placement",
@@ -119,12 +121,13 @@ def run(args: argparse.Namespace) -> int:
         spawn = None if args.spawn is None else [int(x) for x in args.spawn.split(",") if x]
         # the launcher checks its config, host, spawn list and the run directory: before the reports below
         # are written, which would overwrite an earlier run's (a dry run checks the directory alone)
+        progress = Progress(args.steps, enabled=not args.quiet)
         launcher = None if args.dry_run else Launcher(
             net, args.steps, workers=args.workers, schedule=sched, placement=placement, batching=args.batching,
             limits=limits, out_dir=args.out, run_id=args.run_id, lease_ms=args.lease_ms, host=args.host,
             protocol=args.protocol, listen=args.listen, connect=tuple(args.connect), spawn=spawn, gossip=args.gossip,
             config=args.config, shm=not args.no_shm, tap=args.tap, step_timeout_s=args.step_timeout,
-            threads=args.threads,
+            threads=args.threads, on_step=progress,
             on_ready=lambda info: print(f"run {info.run_id}: launcher on {info.launcher}, workers "
                                         f"{info.workers} (pids {info.pids})", file=sys.stderr, flush=True),
         )  # fmt: skip
@@ -144,10 +147,12 @@ def run(args: argparse.Namespace) -> int:
     try:
         r = launcher.run()
     except MeshError as e:
+        progress.done()
         print(f"neuromesh run: {e}", file=sys.stderr)
         for err in e.result.errors[1:]:
             print(f"  also: {err}", file=sys.stderr)
         return 1
+    progress.done()
     cpu_ms = 1000 * r.cpu_s / max(1, r.steps)
     print(f"run {r.run_id}: {r.steps} steps in {r.wall_s:.2f} s ({r.steps_per_s:.0f} steps/s, {cpu_ms:.3f} ms CPU per "
           f"step over {len(r.workers)} workers); trace in {args.out}", file=sys.stderr)  # fmt: skip

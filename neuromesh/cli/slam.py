@@ -18,10 +18,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 from . import POSITIVE
+from .progress import Progress
 
 RANGES = {"seed": 0, "duration": POSITIVE, "workers": 1, "threads": 1}
 
@@ -55,34 +55,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      help="depth image range limits in metres (images carry none)")  # fmt: skip
 
 
-class Progress:
-    """A one-line progress display on stderr, updated a few times a second."""
-
-    def __init__(self, total: int, enabled: bool = True):
-        self.total, self.enabled = total, enabled
-        self.last = time.perf_counter()
-        self.base: tuple[int, float] | None = None  # the first report: the rate counts from there, after set-up
-
-    def __call__(self, t: int) -> None:
-        if not self.enabled or t % 500:
-            return
-        now = time.perf_counter()
-        if self.base is not None and now - self.last < 0.5 and t != self.total:
-            return
-        self.last = now
-        if self.base is None:
-            self.base = (t, now)
-        t0, s0 = self.base
-        rate = (t - t0) / (now - s0) if t > t0 else 0.0
-        speed = f", {rate:.0f} steps/s, eta {(self.total - t) / rate:.0f} s " if rate else " "
-        print(f"\r  step {t}/{self.total} ({100 * t / self.total:.0f}%){speed}", end="", file=sys.stderr,
-              flush=True)  # fmt: skip
-
-    def done(self) -> None:
-        if self.enabled:
-            print(file=sys.stderr)
-
-
 def _read_bag(args: argparse.Namespace):
     from neuromesh.gateway.ros import DepthImageOptions, read_bag
 
@@ -99,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
     from nets.slam.world.envfile import InvalidEnvironment
     from nets.slam.world.geometry import load_environment
     from nets.slam.world.sim import SimConfig
+    from neuromesh.runtime.launcher import MeshError
     from neuromesh.trace.run import check_new_run_dir
 
     recording = None
@@ -129,9 +102,18 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet and args.workers == 1 and not args.gateway_process:
         print("  loading the compiled kernels (the first run after an install compiles them: under a minute)",
               file=sys.stderr, flush=True)  # fmt: skip
-    run_ = run_slam(env, args.seed, duration, visual=not args.no_visual, record_all=True, recording=recording,
-                    trace_dir=args.out if args.trace else None, on_step=progress, workers=args.workers,
-                    gateway_process=args.gateway_process, realtime=args.realtime, threads=args.threads)  # fmt: skip
+    try:
+        run_ = run_slam(env, args.seed, duration, visual=not args.no_visual, record_all=True, recording=recording,
+                        trace_dir=args.out if args.trace else None, on_step=progress, workers=args.workers,
+                        gateway_process=args.gateway_process, realtime=args.realtime, threads=args.threads)  # fmt: skip
+    except MeshError as e:  # a worker died or was cut off: what its trace holds stays readable
+        progress.done()
+        print(f"neuromesh slam: {e}", file=sys.stderr)
+        for err in e.result.errors[1:]:
+            print(f"  also: {err}", file=sys.stderr)
+        if args.trace:
+            print(f"  the trace up to the failure is in {args.out} (neuromesh trace info {args.out})", file=sys.stderr)
+        return 1
     progress.done()
     (args.out / "metrics.json").write_text(json.dumps(run_.metrics, indent=2))
     paths = write_all(run_, args.out)

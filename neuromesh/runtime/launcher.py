@@ -5,7 +5,8 @@ cores on workers, opens the launcher's zenoh session (peer, multicast scouting o
 explicit ``tcp/127.0.0.1:<free port>``), serves the job on ``neuromesh/<run>/job``, starts the
 workers it is to spawn as subprocesses (each listening on its own free port and connecting to the
 launcher and to the workers started before it: a full mesh without gossip), and then only listens:
-for liveliness tokens, for results, for worker processes that exit. It never steps anything itself.
+for liveliness tokens, for results, for worker 0's progress (``on_step``), for worker processes that
+exit. It never steps anything itself.
 
 The network travels in the job (a zenoh query), not as a file path: a worker on another host
 needs only an endpoint, and the file's sha256 is checked on arrival.
@@ -135,6 +136,7 @@ class Launcher:
         startup_timeout_s: float = 60.0,
         env: dict[str, str] | None = None,
         on_ready: Callable[[MeshInfo], None] | None = None,
+        on_step: Callable[[int], None] | None = None,
         threads: int = 1,
     ):
         if not isinstance(steps, int) or steps < 0:
@@ -165,7 +167,7 @@ class Launcher:
             read_config(config)  # a bad file is refused now, not once workers are starting
         self.barrier_only, self.tap = barrier_only, tap
         self.step_timeout_s, self.startup_timeout_s = step_timeout_s, startup_timeout_s
-        self.env, self.on_ready, self.connect = env, on_ready, tuple(connect)
+        self.env, self.on_ready, self.on_step, self.connect = env, on_ready, on_step, tuple(connect)
         if not isinstance(threads, int) or threads < 1:
             raise ValueError(f"threads must be a positive integer, got {threads!r}")
         self.threads = threads  # per spawned worker (neuromesh worker --threads)
@@ -244,6 +246,8 @@ class Launcher:
         with zenoh_session(cfg) as session:
             rsub = session.declare_subscriber(keys.result(self.run_id, "*"),
                                               lambda s: events.put(("result", s.payload.to_bytes())))  # fmt: skip
+            psub = session.declare_subscriber(keys.progress(self.run_id),
+                                              lambda s: events.put(("progress", s.payload.to_bytes())))  # fmt: skip
             members = Membership(session, self.run_id, lambda who, p: events.put(("member", who, p)))
             qbl = session.declare_queryable(keys.job(self.run_id), on_query)
             members.join(keys.LAUNCHER)
@@ -273,6 +277,7 @@ class Launcher:
                 self._reap(procs, grace_s=0.0)
                 qbl.undeclare()
                 members.close()
+                psub.undeclare()
                 rsub.undeclare()
         try:
             return self._finish(results, errors, time.monotonic() - t_start)
@@ -330,6 +335,9 @@ class Launcher:
                 results[r.worker] = r
                 if not r.ok:
                     fail(f"worker {r.worker}: {r.error}")
+            elif ev is not None and ev[0] == "progress":
+                if self.on_step is not None and ev[1].isdigit() and len(ev[1]) < 20:  # anything else: ignored
+                    self.on_step(min(int(ev[1]), self.steps))
             elif ev is not None and ev[0] == "member":
                 who, present = ev[1], ev[2]
                 if who.isdecimal() and int(who) < self.n:
@@ -379,6 +387,8 @@ class Launcher:
         if not ok:
             raise MeshError(f"run {self.run_id} failed after step {done}: {errors[0] if errors else 'incomplete'}",
                             res)  # fmt: skip
+        if self.on_step is not None:
+            self.on_step(done)  # the last progress report came up to half a second before the end
         return res
 
     def _write_remote_traces(self, results: dict[int, WorkerResult], done: int) -> None:

@@ -27,6 +27,7 @@ import os
 import signal
 import socket
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -255,7 +256,10 @@ class Worker:
             self.state = "running"
             log.info("worker %d: every member is here; stepping", me)
             t0, c0 = time.perf_counter(), time.process_time()
-            error = await self._step(job)
+            report = None
+            if me == 0:  # the workers step within one step of each other: one of them speaks for the mesh
+                report = lambda t: session.put(keys.progress(o.run), str(t).encode())  # noqa: E731
+            error = await self._step(job, report)
             wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         self.state = "reported"
         last = self.done_step()
@@ -290,11 +294,12 @@ class Worker:
             await asyncio.sleep(0.005)
         return want - members.present
 
-    async def _step(self, job: Job) -> BaseException | None:
-        """Run the actors until they finish or the first failure; returns the failure (None: all steps done)."""
+    async def _step(self, job: Job, report: Callable[[int], None] | None = None) -> BaseException | None:
+        """Run the actors until they finish or the first failure; returns the failure (None: all steps done).
+        ``report`` is told the last completed step as the watchdog checks it (the launcher's progress)."""
         tasks = [asyncio.ensure_future(a.run(job.steps)) for a in self.actors]
         everything = asyncio.gather(*tasks)
-        watchdog = asyncio.ensure_future(self._watch(job.step_timeout_s))
+        watchdog = asyncio.ensure_future(self._watch(job.step_timeout_s, report))
         try:
             await asyncio.wait([everything, self._failure], return_when=asyncio.FIRST_COMPLETED)
         finally:
@@ -310,7 +315,7 @@ class Worker:
             return self._failure.result()
         return everything.exception()
 
-    async def _watch(self, timeout_s: float) -> None:
+    async def _watch(self, timeout_s: float, report: Callable[[int], None] | None) -> None:
         """No step anywhere in this worker for ``timeout_s``: say which envelope is missing and stop."""
         seen, since = -1, time.monotonic()
         while True:
@@ -318,6 +323,8 @@ class Worker:
             progress = sum(a.last_step for a in self.actors)
             if progress != seen:
                 seen, since = progress, time.monotonic()
+                if report is not None:
+                    report(self.done_step())
             elif time.monotonic() - since > timeout_s:
                 step, waiting = self.transport.waiting_for()
                 self._fail(MeshAbort(f"no progress for {timeout_s} s after step {self.done_step()}: step {step} "

@@ -6,6 +6,7 @@
     neuromesh/<run>/job                  queryable (launcher): the network file and the run's settings
     neuromesh/<run>/result/<k>           worker k's result (probes, counters, statistics), put once
     neuromesh/<run>/control              launcher -> workers: {"cmd": "abort" | "stop", "reason": str}
+    neuromesh/<run>/progress             worker 0 -> launcher: its last completed step, about twice a second
 
 One prefix per run keeps concurrent runs apart and gives the ACL of the secured mesh a single rule
 (``neuromesh/<run>/**``).
@@ -49,6 +50,10 @@ def result(run: str, k: int | str) -> str:
 
 def control(run: str) -> str:
     return f"{run_prefix(run)}/control"
+
+
+def progress(run: str) -> str:
+    return f"{run_prefix(run)}/progress"
 
 
 def last_chunk(key: str) -> str:
