@@ -14,6 +14,7 @@ class Progress:
         self.last = time.perf_counter()
         self.base: tuple[int, float] | None = None  # the first report: the rate counts from there, after set-up
         self._next = 500  # the first step worth a look (one process calls this every step: it must be cheap)
+        self._shown = False
 
     def __call__(self, t: int) -> None:
         """After step t: every step in one process, about twice a second from a mesh's worker 0."""
@@ -31,7 +32,10 @@ class Progress:
         speed = f", {rate:.0f} steps/s, eta {(self.total - t) / rate:.0f} s " if rate else " "
         print(f"\r  step {t}/{self.total} ({100 * t / self.total:.0f}%){speed}", end="", file=sys.stderr,
               flush=True)  # fmt: skip
+        self._shown = True
 
     def done(self) -> None:
-        if self.enabled:
+        """End the progress line (if one was shown), so that what follows starts a line of its own."""
+        if self._shown:
             print(file=sys.stderr)
+            self._shown = False

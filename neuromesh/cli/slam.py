@@ -71,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
     from nets.slam.world.envfile import InvalidEnvironment
     from nets.slam.world.geometry import load_environment
     from nets.slam.world.sim import SimConfig
+    from neuromesh.placement import PlacementError
     from neuromesh.runtime.launcher import MeshError
     from neuromesh.trace.run import check_new_run_dir
 
@@ -106,6 +107,10 @@ def run(args: argparse.Namespace) -> int:
         run_ = run_slam(env, args.seed, duration, visual=not args.no_visual, record_all=True, recording=recording,
                         trace_dir=args.out if args.trace else None, on_step=progress, workers=args.workers,
                         gateway_process=args.gateway_process, realtime=args.realtime, threads=args.threads)  # fmt: skip
+    except PlacementError as e:  # more workers than the network has cores: refused before any process starts
+        progress.done()
+        print(f"neuromesh slam: --workers {args.workers}: {e}", file=sys.stderr)
+        return 2
     except MeshError as e:  # a worker died or was cut off: what its trace holds stays readable
         progress.done()
         print(f"neuromesh slam: {e}", file=sys.stderr)
