@@ -48,3 +48,25 @@ def test_a_recording_with_nan_samples_and_stamps_runs_and_counts_them():
     g = run.metrics["gateway"]
     assert g["odom_nonfinite"] == 1 and g["odom_bad_stamp"] == 1 and g["scan_bad_stamp"] == 1
     assert run.steps == int(round(rec.duration / 0.001)) and np.isfinite(run.metrics["heading_error_mean_deg"])
+
+
+def test_the_first_seconds_of_a_recording_run_as_the_prefix_of_the_whole():
+    """duration with a recording (``neuromesh slam --bag --duration``) keeps its first seconds; the spikes
+    are those of the whole recording's run up to there (the correction's start given, as it depends on
+    the length by default)."""
+    from nets.slam.world.sim import simulate
+
+    rec = simulate("2", SimConfig(duration=3.0), seed=1)
+    head = rec.first(1.2)
+    assert head.odom_t.max() <= rec.start + 1.2 < rec.odom_t.max()
+    assert len(head.scan_t) == np.count_nonzero(rec.scan_t <= rec.start + 1.2) and len(head.gt_t) < len(rec.gt_t)
+    np.testing.assert_array_equal(head.scans, rec.scans[: len(head.scan_t)])
+    whole = run_slam("2", 0, None, recording=rec, correct_after_s=0.6)
+    part = run_slam("2", 0, 1.2, recording=rec, correct_after_s=0.6)
+    assert part.steps == 1200 and whole.steps == 3000
+    for g in ("hd", "ol", "bi"):
+        a, b = whole.result[f"{g}:spikes"], part.result[f"{g}:spikes"]
+        n = np.count_nonzero(a.spike_steps <= 1200)
+        assert n > 50, g
+        np.testing.assert_array_equal(a.spike_steps[:n], b.spike_steps, err_msg=g)
+        np.testing.assert_array_equal(a.spike_ids[:n], b.spike_ids, err_msg=g)

@@ -95,8 +95,8 @@ def run_slam(
     on_step: Callable[[int], None] | None = None,
     threads: int | None = None,
 ) -> SlamRun:
-    """Simulate ``env`` (or take ``recording``, e.g. from a ROS bag; ``env`` is then optional and only
-    used to score the map), run the network in this process, decode and score it.
+    """Simulate ``env`` (or take ``recording``, e.g. from a ROS bag, its first ``duration`` seconds if
+    given; ``env`` is then optional and only used to score the map), run the network, decode and score it.
 
     ``live``: sensor streams filled while the network runs (e.g. by a ROS 2 source); the run then lasts
     ``duration`` seconds of wall-clock time, the gateway paced by the clock.
@@ -121,6 +121,8 @@ def run_slam(
         check_duration(sim.resolved_duration(len(environment.places)), window_s)
         recording = simulate(environment, sim, seed=seed)
     else:
+        if duration is not None and duration < recording.duration:
+            recording = recording.first(duration)
         check_duration(recording.duration, window_s)
     place_ids = getattr(recording, "place_id", None)
     n_places = len(environment.places) if environment is not None else (

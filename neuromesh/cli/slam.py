@@ -32,7 +32,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="1, 2, 3, 4, maze, or an environment .json (default 2; with --bag: the world the bag "
                              "was recorded in, if known, to score the map)")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0, help="simulator noise seed (default 0)")
-    parser.add_argument("--duration", type=float, default=None, help="seconds of robot time (default 120)")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="seconds of robot time (default 120; with --bag: its first seconds, default all of "
+                             "it)")  # fmt: skip
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument("--no-visual", action="store_true", help="odometry only: no visual correction")
     parser.add_argument("--workers", type=int, default=1,
@@ -86,6 +88,8 @@ def run(args: argparse.Namespace) -> int:
             check_new_run_dir(args.out)
         if args.bag is not None:
             recording = _read_bag(args)
+        if recording is not None and duration is not None and duration < recording.duration:
+            recording = recording.first(duration)
         robot_s = recording.duration if recording is not None else (
             SimConfig(duration=duration).resolved_duration(len(world.places)))  # fmt: skip
         check_duration(robot_s)
@@ -95,6 +99,9 @@ def run(args: argparse.Namespace) -> int:
         return 2
     print(f"neuromesh slam: {'bag ' + str(args.bag) if args.bag else 'environment ' + env}, seed {args.seed}, "
           f"{'odometry only' if args.no_visual else 'visual correction on'}", file=sys.stderr)  # fmt: skip
+    if recording is not None and duration is not None and duration > recording.duration:
+        print(f"  the bag holds {recording.duration:.1f} s, less than --duration {duration:g}: all of it runs",
+              file=sys.stderr)  # fmt: skip
     if args.realtime and args.workers > 1 and not args.gateway_process:
         args.gateway_process = True
         print("  the gateway runs in a process of its own, pacing the mesh (--realtime)", file=sys.stderr)
@@ -126,7 +133,8 @@ def run(args: argparse.Namespace) -> int:
     heading = (f"heading error mean {m['heading_error_mean_deg']:.2f} deg (std {m['heading_error_std_deg']:.2f}, "
                f"final {m['heading_error_final_deg']:.2f})" if "heading_error_mean_deg" in m
                else "heading not scored (no ground truth: --gt-topic names a bag's)")  # fmt: skip
-    print(f"  {heading}; map IoU {m['map_iou']:.2f}; "
+    world = f"map IoU {m['map_iou']:.2f}" if run_.env is not None else "map not scored (no world: --env names it)"
+    print(f"  {heading}; {world}; "
           f"BI vs optimal: mean {m['bi_mean_diff_deg']:.2f} deg, std {m['bi_std_diff_deg']:.2f} deg; "
           f"{m['steps_per_s']:.0f} steps/s ({m['realtime_factor']:.1f}x real time; {m['setup_s']:.1f} s to start)",
           file=sys.stderr)  # fmt: skip

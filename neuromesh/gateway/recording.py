@@ -76,6 +76,24 @@ class Recording:
         first, last = stamp_span(self.odom_t, self.scan_t)
         return last - first
 
+    def first(self, seconds: float) -> Recording:
+        """The samples of the first ``seconds`` (stamps up to ``start + seconds``): a quick look at a long bag.
+        Samples with NaN or infinite stamps are kept (the gateway drops and counts them)."""
+        end = self.start + seconds
+
+        def keep(t):
+            return ~(np.asarray(t) > end)  # NaN stamps compare False: kept
+
+        o, s = keep(self.odom_t), keep(self.scan_t)
+        g = None if self.gt_t is None else keep(self.gt_t)
+        p = None if self.place_t is None else keep(self.place_t)
+        return Recording(
+            self.odom_t[o], self.odom_omega[o], self.scan_t[s], self.scans[s], self.ray_bearings, self.range_min,
+            self.range_max, None if g is None else self.gt_t[g], None if g is None else self.gt_heading[g],
+            None if g is None or self.gt_xy is None else self.gt_xy[g], None if p is None else self.place_t[p],
+            None if p is None else self.place_id[p], dict(self.meta),
+        )  # fmt: skip
+
     def validate(self) -> None:
         """Shape and ordering checks; the values themselves are policed by the gateway."""
         if self.odom_t.shape != self.odom_omega.shape or self.odom_t.ndim != 1:
