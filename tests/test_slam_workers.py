@@ -21,10 +21,12 @@ def one():
     return run_slam("2", 0, 3.0, correct_after_s=1.5)
 
 
-@pytest.mark.parametrize("gateway_process", [False, True])
-def test_workers_give_the_same_spikes_as_one_process(one, gateway_process):
+@pytest.mark.parametrize("gateway_process, threads", [(False, 2), (True, None)])
+def test_workers_give_the_same_spikes_as_one_process(one, gateway_process, threads):
     t = time.perf_counter()
-    two = run_slam("2", 0, 3.0, correct_after_s=1.5, workers=2, gateway_process=gateway_process)
+    two = run_slam("2", 0, 3.0, correct_after_s=1.5, workers=2, gateway_process=gateway_process, threads=threads)
+    # each worker's batch stepped in as many parts as it was given threads (one by default)
+    assert max(max(w["parts"]) for w in two.result.workers) == (threads or 1)
     total = time.perf_counter() - t
     assert two.result.mapping.n_cores > 1
     # speed is the slowest worker's stepping time, as in one process; starting the mesh is counted apart

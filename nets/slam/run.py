@@ -105,8 +105,9 @@ def run_slam(
     ``workers`` > 1 splits the network over that many worker processes on a loopback zenoh mesh; the
     gateway then encodes the whole (recorded) input first and ships it with the job, or, with
     ``gateway_process``, runs in one more process of its own that publishes the spikes step by step
-    (paced by the wall clock with ``realtime``). ``threads``: in one process, how many threads step the
-    network (run_local; the spikes do not depend on it).
+    (paced by the wall clock with ``realtime``). ``threads``: how many threads step the network in one
+    process (default: the machine's cores), or in each worker process (default 1); the spikes do not
+    depend on it.
     """
     environment = None if env is None else load_environment(env)
     if live is not None:
@@ -170,10 +171,11 @@ def run_slam(
                 recording.save(Path(tmp) / "recording.npz")
                 spec = replace(spec, recording=str(Path(tmp) / "recording.npz"))
                 result = run_processes(net, steps, workers=workers, source=FACTORY, gateway_worker=True,
-                                       env=spec.to_env(), out_dir=trace_dir, on_step=on_step)  # fmt: skip
+                                       env=spec.to_env(), out_dir=trace_dir, on_step=on_step,
+                                       threads=threads or 1)  # fmt: skip
         else:
             result = run_processes(net, steps, workers=workers, schedule=_schedule(net, gateway, steps),
-                                   out_dir=trace_dir, on_step=on_step)  # fmt: skip
+                                   out_dir=trace_dir, on_step=on_step, threads=threads or 1)  # fmt: skip
     else:
         kw = {"trace_dir": trace_dir} if trace_dir is not None else {}
         result = run_local(net, steps, source=lambda m: GatewaySource(m, net.n_gids, gateway, realtime=spec.realtime),

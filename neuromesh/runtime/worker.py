@@ -277,8 +277,9 @@ class Worker:
             me, error is None, None if error is None else str(error), last, [r.part for r in built.recorders],
             built.counters(mapping), built.synapse_bytes,
             {"wall_s": wall, "cpu_s": cpu, "barrier_wait_s": sum(a.barrier_wait_s for a in self.actors),
-             "actors": mine, "cores": np.nonzero(self.placement == me)[0].tolist(), "pid": os.getpid(),
-             "host": socket.gethostname(), **tr.stats()},
+             "actors": mine, "parts": [parts.get(a, 1) for a in mine],
+             "cores": np.nonzero(self.placement == me)[0].tolist(), "pid": os.getpid(), "host": socket.gethostname(),
+             **tr.stats()},
         )  # fmt: skip
         session.put(keys.result(o.run, me), res.encode(), congestion_control=zenoh.CongestionControl.BLOCK)
         try:
