@@ -43,12 +43,18 @@ def test_workers_give_the_same_spikes_as_one_process(one, gateway_process, threa
         np.testing.assert_array_equal(a.spike_ids, b.spike_ids, err_msg=g)
     np.testing.assert_array_equal(one.result["place->map:w"].values, two.result["place->map:w"].values)
     assert one.metrics["heading_error_mean_deg"] == two.metrics["heading_error_mean_deg"]
+    # the input checks of the gateway that ran (in its own process: counted there, sent with its result)
+    assert two.metrics["gateway"] == one.metrics["gateway"] and one.metrics["gateway"]["depth_nan_rays"] > 0
 
 
 def test_realtime_pacing_follows_the_clock_and_changes_nothing():
     free = run_slam("2", 0, 0.6, correct_after_s=0.3)
     paced = run_slam("2", 0, 0.6, correct_after_s=0.3, realtime=True)
     assert paced.wall_s >= 0.6 * 0.98  # one step per millisecond of wall clock, no faster
+    assert free.metrics["gateway"]["realtime_late_steps"] == 0
+    # a mesh slower than real time (here 3 ms a step) is counted: every step after the first few is late
+    slow = run_slam("2", 0, 0.3, correct_after_s=0.3, realtime=True, on_step=lambda t: time.sleep(0.003))
+    assert slow.metrics["gateway"]["realtime_late_steps"] > 250
     for g in ("hd", "ol", "bi"):
         np.testing.assert_array_equal(free.result[f"{g}:spikes"].spike_steps, paced.result[f"{g}:spikes"].spike_steps)
         np.testing.assert_array_equal(free.result[f"{g}:spikes"].spike_ids, paced.result[f"{g}:spikes"].spike_ids)

@@ -187,6 +187,8 @@ def run_slam(
     run = SlamRun(environment, recording, p, result, steps, result.wall_s, int(round(window_s / p.dt)), t0,
                   setup_s=max(0.0, total - result.wall_s))  # fmt: skip
     run.metrics["gateway"] = dict(gateway.counters)
+    if gateway_process:  # the gateway that ran is the gateway process's: its counters came with its result
+        run.metrics["gateway"] = next(w["source"] for w in result.workers if w.get("source"))
     run.metrics["cpu_s"] = round(cpu, 3)
     run.metrics["cpu_per_robot_s"] = round(cpu / max(steps * p.dt, 1e-9), 4)
     _score(run)

@@ -18,6 +18,8 @@ Input policy (every case counted in ``counters``; nothing is silently reordered 
   * a gap longer than the stream's timeout: after the timeout the stream counts as stale — ω = 0 for
     odometry (``odom_stale_steps``), no depth evidence for scans (``scan_stale_steps``) — until data
     resume; a jump forward is otherwise fine (the hold covers it).
+  * paced by the wall clock (``GatewaySource(realtime=True)``), a step encoded more than one step after
+    its time (the mesh is slower than real time) is counted (``realtime_late_steps``).
 """
 
 from __future__ import annotations
@@ -162,7 +164,7 @@ class SensorGateway:
                 raise ValueError(f"gateway: pulse group {p.group!r} is not an input group of the network")
         self.counters = {k: 0 for k in ("odom_nonfinite", "odom_backwards", "scan_backwards", "odom_bad_stamp",
                                         "scan_bad_stamp", "depth_nan_rays", "depth_far_rays", "depth_invalid_rays",
-                                        "odom_stale_steps", "scan_stale_steps")}  # fmt: skip
+                                        "odom_stale_steps", "scan_stale_steps", "realtime_late_steps")}  # fmt: skip
         self.t0 = t0 if t0 is not None else stamp_span(recording.odom_t, recording.scan_t)[0]
         self.speed = SignedRateEncoder(config.speed_unit, config.dt)
         self.place = PhaseEncoder(config.place_period, config.place_phase)
@@ -298,7 +300,6 @@ class GatewaySource(Source):
         self.gateway, self.realtime = gateway, realtime
         self.can_block = not realtime
         self._start: float | None = None
-        self.late_steps = 0  # steps encoded after their deadline (the mesh was slower than real time)
 
     def block(self, t0: int, n: int) -> tuple[np.ndarray, np.ndarray]:
         ptr, gids = self.gateway.gids_block(t0, n)
@@ -315,5 +316,8 @@ class GatewaySource(Source):
             if due > now:
                 time.sleep(due - now)
             elif now - due > self.gateway.config.dt:
-                self.late_steps += 1
+                self.gateway.counters["realtime_late_steps"] += 1
         return self.gateway.gids_at(t)
+
+    def stats(self) -> dict[str, int]:
+        return dict(self.gateway.counters)

@@ -63,6 +63,10 @@ class Source:
 
     can_block = True  # a source that knows its input ahead of time (not one paced by a live clock)
 
+    def stats(self) -> dict[str, int]:
+        """Counters the source keeps (a gateway's input checks), reported with its worker's result."""
+        return {}
+
     def block(self, t0: int, n: int) -> tuple[np.ndarray, np.ndarray]:
         """The local ids of the input neurons firing at steps t0 .. t0+n-1, as (ptr (n+1,), ids)."""
         parts = [self.lut[self.spikes_for(t)] for t in range(t0, t0 + n)]

@@ -52,7 +52,7 @@ from ..transport.zenoh_transport import MeshAbort, ZenohTransport
 from .compile_lock import compile_lock
 from .local import build_actors
 from .plan import make_plan
-from .source import ScheduleSource
+from .source import ScheduleSource, Source
 
 log = logging.getLogger(__name__)
 
@@ -279,6 +279,7 @@ class Worker:
             {"wall_s": wall, "cpu_s": cpu, "barrier_wait_s": sum(a.barrier_wait_s for a in self.actors),
              "actors": mine, "parts": [parts.get(a, 1) for a in mine],
              "cores": np.nonzero(self.placement == me)[0].tolist(), "pid": os.getpid(), "host": socket.gethostname(),
+             "source": {k: v for a in self.actors if isinstance(a.unit, Source) for k, v in a.unit.stats().items()},
              **tr.stats()},
         )  # fmt: skip
         session.put(keys.result(o.run, me), res.encode(), congestion_control=zenoh.CongestionControl.BLOCK)
