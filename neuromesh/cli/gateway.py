@@ -85,5 +85,7 @@ def run(args: argparse.Namespace) -> int:
     run_.metrics["ros"] = ros
     (args.out / "metrics.json").write_text(json.dumps(run_.metrics, indent=2, default=float))
     write_all(run_, args.out)
-    print(f"  {ros['delivered']} messages, drops {ros['drops']}; wrote {args.out}", file=sys.stderr)
+    late = run_.metrics["gateway"].get("realtime_late_steps", 0)
+    behind = f"; behind real time on {late} of {run_.metrics['steps']} steps" if late else ""
+    print(f"  {ros['delivered']} messages, drops {ros['drops']}{behind}; wrote {args.out}", file=sys.stderr)
     return 0
