@@ -14,6 +14,7 @@ import pytest
 from nets.slam.run import run_slam
 from neuromesh import trace
 from neuromesh.cli import main
+from neuromesh.cli.progress import lag_line
 
 
 @pytest.fixture(scope="module")
@@ -51,10 +52,13 @@ def test_realtime_pacing_follows_the_clock_and_changes_nothing():
     free = run_slam("2", 0, 0.6, correct_after_s=0.3)
     paced = run_slam("2", 0, 0.6, correct_after_s=0.3, realtime=True)
     assert paced.wall_s >= 0.6 * 0.98  # one step per millisecond of wall clock, no faster
-    assert free.metrics["gateway"]["realtime_late_steps"] == 0
-    # a mesh slower than real time (here 3 ms a step) is counted: every step after the first few is late
+    assert free.metrics["gateway"]["realtime_lag_max_ms"] == 0  # not paced: nothing measured
+    assert paced.metrics["gateway"]["realtime_lag_end_ms"] < 100
+    # a mesh slower than real time (here 3 ms a step over 300 steps) ends ~0.6 s behind the clock
     slow = run_slam("2", 0, 0.3, correct_after_s=0.3, realtime=True, on_step=lambda t: time.sleep(0.003))
-    assert slow.metrics["gateway"]["realtime_late_steps"] > 250
+    g = slow.metrics["gateway"]
+    assert 500 < g["realtime_lag_end_ms"] <= g["realtime_lag_max_ms"] and lag_line(g).startswith("behind real time")
+    assert lag_line(paced.metrics["gateway"]).startswith("kept real time")
     for g in ("hd", "ol", "bi"):
         np.testing.assert_array_equal(free.result[f"{g}:spikes"].spike_steps, paced.result[f"{g}:spikes"].spike_steps)
         np.testing.assert_array_equal(free.result[f"{g}:spikes"].spike_ids, paced.result[f"{g}:spikes"].spike_ids)

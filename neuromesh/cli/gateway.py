@@ -47,7 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from nets.slam.plots import write_all
     from nets.slam.run import check_duration, run_slam
-    from neuromesh.cli.progress import Progress
+    from neuromesh.cli.progress import Progress, lag_line
     from neuromesh.gateway.ros.live import ROUTER_ENDPOINT, Ros2LiveSource
     from neuromesh.gateway.streams import LiveStreams
 
@@ -85,7 +85,6 @@ def run(args: argparse.Namespace) -> int:
     run_.metrics["ros"] = ros
     (args.out / "metrics.json").write_text(json.dumps(run_.metrics, indent=2, default=float))
     write_all(run_, args.out)
-    late = run_.metrics["gateway"].get("realtime_late_steps", 0)
-    behind = f"; behind real time on {late} of {run_.metrics['steps']} steps" if late else ""
-    print(f"  {ros['delivered']} messages, drops {ros['drops']}{behind}; wrote {args.out}", file=sys.stderr)
+    print(f"  {ros['delivered']} messages, drops {ros['drops']}; {lag_line(run_.metrics['gateway'])}; wrote "
+          f"{args.out}", file=sys.stderr)  # fmt: skip
     return 0

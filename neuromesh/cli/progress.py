@@ -39,3 +39,12 @@ class Progress:
         if self._shown:
             print(file=sys.stderr)
             self._shown = False
+
+
+def lag_line(gateway_counters: dict) -> str:
+    """How a run paced by the wall clock kept up: a lag that ends above 0.1 s means the mesh was slower
+    than real time (a few ms from start-up stay constant)."""
+    end, worst = gateway_counters["realtime_lag_end_ms"], gateway_counters["realtime_lag_max_ms"]
+    if end > 100:
+        return f"behind real time: the last step ran {end / 1000:.2f} s after its time (at most {worst / 1000:.2f} s)"
+    return f"kept real time (largest lag {worst} ms)"

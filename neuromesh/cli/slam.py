@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 from . import POSITIVE
-from .progress import Progress
+from .progress import Progress, lag_line
 
 RANGES = {"seed": 0, "duration": POSITIVE, "workers": 1, "threads": 1}
 
@@ -139,8 +139,7 @@ def run(args: argparse.Namespace) -> int:
           f"BI vs optimal: mean {m['bi_mean_diff_deg']:.2f} deg, std {m['bi_std_diff_deg']:.2f} deg; "
           f"{m['steps_per_s']:.0f} steps/s ({m['realtime_factor']:.1f}x real time; {m['setup_s']:.1f} s to start)",
           file=sys.stderr)  # fmt: skip
-    late = m["gateway"].get("realtime_late_steps", 0)
-    if late:
-        print(f"  behind real time: {late} of {m['steps']} steps were encoded more than a step late", file=sys.stderr)
+    if args.realtime:
+        print(f"  {lag_line(m['gateway'])}", file=sys.stderr)
     print(f"  wrote {args.out / 'metrics.json'} and {', '.join(p.name for p in paths)}", file=sys.stderr)
     return 0

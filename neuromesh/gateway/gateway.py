@@ -18,8 +18,10 @@ Input policy (every case counted in ``counters``; nothing is silently reordered 
   * a gap longer than the stream's timeout: after the timeout the stream counts as stale — ω = 0 for
     odometry (``odom_stale_steps``), no depth evidence for scans (``scan_stale_steps``) — until data
     resume; a jump forward is otherwise fine (the hold covers it).
-  * paced by the wall clock (``GatewaySource(realtime=True)``), a step encoded more than one step after
-    its time (the mesh is slower than real time) is counted (``realtime_late_steps``).
+  * paced by the wall clock (``GatewaySource(realtime=True)``), how far the mesh lags the clock: the
+    time between a step's due time and its encoding, in ms, the largest (``realtime_lag_max_ms``) and
+    the last step's (``realtime_lag_end_ms``). A start-up delay leaves a constant lag of a few ms; a
+    mesh slower than real time leaves a growing one.
 """
 
 from __future__ import annotations
@@ -164,7 +166,8 @@ class SensorGateway:
                 raise ValueError(f"gateway: pulse group {p.group!r} is not an input group of the network")
         self.counters = {k: 0 for k in ("odom_nonfinite", "odom_backwards", "scan_backwards", "odom_bad_stamp",
                                         "scan_bad_stamp", "depth_nan_rays", "depth_far_rays", "depth_invalid_rays",
-                                        "odom_stale_steps", "scan_stale_steps", "realtime_late_steps")}  # fmt: skip
+                                        "odom_stale_steps", "scan_stale_steps", "realtime_lag_max_ms",
+                                        "realtime_lag_end_ms")}  # fmt: skip
         self.t0 = t0 if t0 is not None else stamp_span(recording.odom_t, recording.scan_t)[0]
         self.speed = SignedRateEncoder(config.speed_unit, config.dt)
         self.place = PhaseEncoder(config.place_period, config.place_phase)
@@ -315,8 +318,8 @@ class GatewaySource(Source):
             due = self._start + t * self.gateway.config.dt
             if due > now:
                 time.sleep(due - now)
-            elif now - due > self.gateway.config.dt:
-                self.gateway.counters["realtime_late_steps"] += 1
+            c, lag_ms = self.gateway.counters, max(0, int((now - due) * 1000))
+            c["realtime_lag_end_ms"], c["realtime_lag_max_ms"] = lag_ms, max(lag_ms, c["realtime_lag_max_ms"])
         return self.gateway.gids_at(t)
 
     def stats(self) -> dict[str, int]:
