@@ -14,16 +14,35 @@ from . import decode  # noqa: E402
 from .run import GROUPS, SlamRun  # noqa: E402
 
 
+def _unwrapped_line(deg: np.ndarray) -> np.ndarray:
+    """deg in [0, 360) with NaN where it wraps, so a line is not drawn across the plot at 360 -> 0."""
+    out = np.asarray(deg, dtype=float).copy()
+    out[1:][np.abs(np.diff(out)) > 180] = np.nan
+    return out
+
+
+def odometry_alone(run: SlamRun) -> np.ndarray:
+    """The heading at run.t by integrating the recorded angular speed from the true start: what odometry
+    without vision gives (the comparison the heading plot draws)."""
+    rec = run.recording
+    ok = np.isfinite(rec.odom_t) & np.isfinite(rec.odom_omega)
+    t, w = rec.odom_t[ok], rec.odom_omega[ok]
+    angle = np.concatenate([[0.0], np.cumsum(w[:-1] * np.diff(t))])  # each sample held until the next
+    return rec.heading_at([run.t0])[0] + np.interp(run.t, t, angle)
+
+
 def heading_plot(run: SlamRun, path: Path) -> None:
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     t = run.t - run.t[0]
     a1.plot(t, np.degrees(decode.wrap(run.heading)) % 360, ".", ms=2, label="SNN (HD population vector)")
     if run.truth is not None:
-        a1.plot(t, np.degrees(run.truth) % 360, "-", lw=1, color="k", label="ground truth")
-        a2.plot(t, run.error_deg, lw=1, color="tab:red")
+        a1.plot(t, _unwrapped_line(np.degrees(run.truth) % 360), "-", lw=1, color="k", label="ground truth")
+        a2.plot(t, run.error_deg, lw=1, color="tab:red", label="SNN")
         a2.axhline(np.nanmean(run.error_deg), ls="--", color="tab:red", lw=0.8,
-                   label=f"mean {np.nanmean(run.error_deg):.1f} deg")  # fmt: skip
-        a2.legend(loc="upper right")
+                   label=f"SNN mean {np.nanmean(run.error_deg):.1f} deg")  # fmt: skip
+        odo = np.degrees(np.abs(decode.wrap(odometry_alone(run) - run.truth)))
+        a2.plot(t, odo, lw=1, color="0.5", label=f"odometry alone (integrated), mean {np.nanmean(odo):.1f} deg")
+        a2.legend(loc="upper left", fontsize=8)
     a1.set_ylabel("heading (deg)")
     a1.set_ylim(0, 360)
     a1.legend(loc="upper right", fontsize=8)

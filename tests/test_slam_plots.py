@@ -1,0 +1,32 @@
+"""The SLAM run's pictures: what the heading plot compares the SNN with, and that every plot is written."""
+
+from types import SimpleNamespace
+
+import numpy as np
+
+from nets.slam.plots import _unwrapped_line, odometry_alone, write_all
+from nets.slam.run import run_slam
+from neuromesh.gateway.recording import Recording
+
+
+def test_odometry_alone_integrates_the_gyro_from_the_true_start():
+    t = np.arange(0.0, 4.0, 0.01)
+    w = np.where(t < 2.0, 0.5, -0.25)  # 1 rad by t = 2 s, then back at a quarter rad/s
+    rec = Recording(t, w, np.zeros(1), np.zeros((1, 1)), np.zeros(1), 0.1, 5.0, gt_t=t, gt_heading=np.full(len(t), 0.3))
+    run = SimpleNamespace(recording=rec, t0=0.0, t=np.array([0.0, 1.0, 2.0, 3.0]))
+    np.testing.assert_allclose(odometry_alone(run), 0.3 + np.array([0.0, 0.5, 1.0, 0.75]), atol=1e-9)
+
+
+def test_the_truth_line_breaks_where_it_wraps():
+    np.testing.assert_array_equal(_unwrapped_line(np.array([350.0, 355.0, 2.0, 8.0])), [350, 355, np.nan, 8])
+
+
+def test_every_picture_is_written_and_the_correction_beats_odometry_alone(tmp_path):
+    run = run_slam("2", 0, 24.0)
+    paths = write_all(run, tmp_path)
+    assert sorted(p.name for p in paths) == ["bayes.png", "heading.png", "map.png", "raster.png"]
+    for p in paths:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 20_000, p
+    odo = np.degrees(np.abs(np.angle(np.exp(1j * (odometry_alone(run) - run.truth)))))
+    late = run.t - run.t[0] > 18  # after the correction started (one revolution, ~16 s)
+    assert run.error_deg[late].mean() < odo[late].mean()
