@@ -84,8 +84,9 @@ def bayes_plot(run: SlamRun, path: Path) -> None:
                                           run.steps, win) for g in ("hd", "ol", "bi")}  # fmt: skip
     k = int(np.argmax(counts["bi"].sum(1))) if counts["bi"].size else 0
     for g, c in counts.items():
-        if len(c):
-            a1.plot(ang, c[k] / max(1, c[k].max()), label=f"{g.upper()} (normalised)")
+        if len(c):  # HD wide and pale: BI sits on the HD bump and would hide a thin line
+            a1.plot(ang, c[k] / max(1, c[k].max()), label=f"{g.upper()} (normalised)",
+                    **({"lw": 4, "alpha": 0.45} if g == "hd" else {}))  # fmt: skip
     if run.bayes:
         _, opt, got, g1, g2 = min(run.bayes, key=lambda b: abs(b[0] - k))
         xs = np.linspace(0, 360, 721)
