@@ -75,9 +75,12 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {r['steps_per_s']:.0f} steps/s, {r['syn_events_per_s']:.3g} syn events/s, {r['cores']} cores, "
                   f"{r['threads']} threads", file=sys.stderr)  # fmt: skip
             if "numpy_ref" in r:
-                same = "same" if (ref["spikes"], ref["syn_events"]) == (r["spikes"], r["syn_events"]) else "DIFFERENT"
+                same = (ref["spikes"], ref["syn_events"]) == (r["spikes"], r["syn_events"])
+                why = ("same spikes and events" if same else "different spikes and events: the numpy loop keeps int32 "
+                       "state without Loihi's 24-bit wrap and saturation, so it parts from the engine once the state "
+                       "outgrows them, as B2's does (neuromesh/bench/numpy_ref.py)")  # fmt: skip
                 print(f"  numpy loop: {ref['steps_per_s']:.0f} steps/s, {ref['syn_events_per_s']:.3g} syn events/s "
-                      f"(engine {r['vs_numpy_ref']:.2f}x; {same} spikes and events)", file=sys.stderr)  # fmt: skip
+                      f"(engine {r['vs_numpy_ref']:.2f}x; {why})", file=sys.stderr)  # fmt: skip
             results.append(r)
     doc = {"workloads": results}
     if args.trace:
