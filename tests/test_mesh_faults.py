@@ -154,3 +154,31 @@ def test_the_launcher_hears_worker_0s_progress():
     assert r.ok and seen[-1] == steps
     assert seen == sorted(seen) and all(0 <= t <= steps for t in seen)
     assert any(0 < t < steps for t in seen), seen  # reports while stepping, not only the end
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_ctrl_c_or_kill_of_the_launcher_aborts_and_keeps_the_record(tmp_path, sig):
+    """Ctrl-C (or a plain kill) at the launcher alone: the workers are told to stop, report what they have
+    and close their traces; the manifest says the run failed and why; nothing is left running."""
+    from neuromesh import trace
+
+    netfile.save(chain_net(), tmp_path / "chain.nmnet")
+    out = tmp_path / "run"
+    cmd = [*CLI, "run", str(tmp_path / "chain.nmnet"), "--workers", "2", "--steps", str(STEPS), "--out", str(out),
+           "--max-cx", "4", "--quiet"]  # fmt: skip
+    launcher = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        _wait_stepping(out / "worker-1.log", launcher)
+        time.sleep(0.5)
+        os.kill(launcher.pid, sig)
+        _, err = launcher.communicate(timeout=30)
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+    err = err.decode()
+    assert launcher.returncode == 1 and "Traceback" not in err, err[-3000:]
+    assert f"interrupted by {sig.name} at the launcher" in err
+    tr = trace.open(out)
+    assert tr.status == "failed" and f"interrupted by {sig.name}" in tr.manifest["error"]
+    assert tr.end_step > 0 and all(f.closed for f in tr.files)
+    assert processes_of(tr.run_id) == []

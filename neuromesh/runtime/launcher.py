@@ -12,7 +12,8 @@ The network travels in the job (a zenoh query), not as a file path: a worker on 
 needs only an endpoint, and the file's sha256 is checked on arrival.
 
 Endings: all results in -> ``stop`` -> every process exits. A failure (a result with an error, a
-token that vanishes before its result, a process that dies, a worker that never joins) -> ``abort``
+token that vanishes before its result, a process that dies, a worker that never joins, SIGINT or
+SIGTERM at the launcher: Ctrl-C, ``kill``; a second one ends it at once) -> ``abort``
 to everyone, the survivors report what they have (up to their last completed step), ``stop``, and
 whatever has not exited a few seconds later is SIGKILLed and reaped: no process outlives the launcher's
 return. The caller gets a ``MeshResult`` or a ``MeshError`` that carries the partial one.
@@ -20,14 +21,17 @@ return. The caller gets a ``MeshResult`` or a ``MeshError`` that carries the par
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
 import queue
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -266,7 +270,8 @@ class Launcher:
                         "pids": {str(k): p for k, p in info.pids.items()}}, indent=1))  # fmt: skip
                 if self.on_ready is not None:
                     self.on_ready(info)
-                results, errors, gone = self._watch(session, events, procs, logs)
+                with _signals_to(events):
+                    results, errors, gone = self._watch(session, events, procs, logs)
                 session.put(keys.control(self.run_id), control.command("stop"),
                             congestion_control=zenoh.CongestionControl.BLOCK)  # fmt: skip
                 for k in gone:  # lost or silent: a SIGSTOPped worker would never leave by itself
@@ -338,6 +343,8 @@ class Launcher:
             elif ev is not None and ev[0] == "progress":
                 if self.on_step is not None and ev[1].isdigit() and len(ev[1]) < 20:  # anything else: ignored
                     self.on_step(min(int(ev[1]), self.steps))
+            elif ev is not None and ev[0] == "signal":
+                fail(f"interrupted by {ev[1]} at the launcher")
             elif ev is not None and ev[0] == "member":
                 who, present = ev[1], ev[2]
                 if who.isdecimal() and int(who) < self.n:
@@ -403,6 +410,30 @@ class Launcher:
                     for chunk in part.chunks:
                         tw.write_chunk(part.actor, chunk)
                 tw.close(r.last_step)
+
+
+@contextlib.contextmanager
+def _signals_to(events: queue.Queue):
+    """SIGINT and SIGTERM become an event of the watch loop (an abort: the workers report what they have and
+    the manifest says why), not an exception that would leave the run's record 'running'; a second one
+    raises KeyboardInterrupt. Only the main thread may set handlers: elsewhere this does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    seen = []
+
+    def handler(signum, frame):
+        if seen:
+            raise KeyboardInterrupt
+        seen.append(signum)
+        events.put(("signal", signal.Signals(signum).name))
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def _tail(path: Path, n: int = 6) -> str:
