@@ -64,12 +64,18 @@ def out_of_range(args: argparse.Namespace, ranges: dict[str, int | str]) -> str 
 
 
 def run_checked(args: argparse.Namespace, module, prog: str) -> int:
-    """``module.run(args)``, unless an option is outside the module's RANGES (then one line, exit 2)."""
+    """``module.run(args)``, unless an option is outside the module's RANGES (then one line, exit 2).
+    Ctrl-C ends a command with one line and the shell's 130; a trace it was writing is closed and says
+    where it ends (its run manifest: failed, interrupted)."""
     bad = out_of_range(args, getattr(module, "RANGES", {}))
     if bad is not None:
         print(f"{prog}: {bad}", file=sys.stderr)
         return 2
-    return int(module.run(args) or 0)
+    try:
+        return int(module.run(args) or 0)
+    except KeyboardInterrupt:
+        print(f"\n{prog}: interrupted", file=sys.stderr)
+        return 130
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -58,7 +58,8 @@ class RunTrace:
         for w in self.writers.values():
             w.close(last_step)
         status = "complete" if error is None else "failed"
-        finish_manifest(self.run_dir, self.manifest, status, last_step, None if error is None else repr(error))
+        why = None if error is None else "interrupted (Ctrl-C)" if isinstance(error, KeyboardInterrupt) else repr(error)
+        finish_manifest(self.run_dir, self.manifest, status, last_step, why)
 
 
 @dataclass
