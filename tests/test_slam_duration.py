@@ -1,6 +1,8 @@
-"""Run lengths the SLAM commands cannot serve are refused before anything runs, naming the value: shorter
-than one heading window (nothing to decode), or longer than this machine's memory holds."""
+"""What the SLAM commands run: run lengths they cannot serve are refused before anything runs, naming the
+value (shorter than one heading window: nothing to decode; longer than this machine's memory holds), and
+the simulated profile is the one asked for."""
 
+import json
 import math
 
 import numpy as np
@@ -68,3 +70,13 @@ def test_the_shortest_run_decodes():
     run = run_slam("2", 0, 0.1)
     assert run.metrics["steps"] == 100 and len(run.heading) >= 1
     assert np.isfinite(run.metrics["heading_error_mean_deg"]) and run.metrics["heading_error_mean_deg"] < 5
+
+
+def test_the_command_simulates_the_profile_it_is_given(tmp_path):
+    """--profile / --omega reach the simulator; metrics.json records what was simulated."""
+    assert main(["slam", "--profile", "pauses", "--omega", "0.6", "--duration", "2", "--quiet", "--out",
+                 str(tmp_path)]) == 0  # fmt: skip
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    cfg = m["recording"]["config"]
+    assert (m["recording"]["env"], cfg["profile"], cfg["omega"], cfg["duration"]) == ("2", "pauses", 0.6, 2.0)
+    assert m["steps"] == 2000 and m["heading_error_mean_deg"] < 10

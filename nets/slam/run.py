@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import tempfile
 import time
 from collections.abc import Callable
@@ -189,6 +190,7 @@ def run_slam(
     run.metrics["gateway"] = dict(gateway.counters)
     if gateway_process:  # the gateway that ran is the gateway process's: its counters came with its result
         run.metrics["gateway"] = next(w["source"] for w in result.workers if w.get("source"))
+    run.metrics["recording"] = json.loads(json.dumps(recording.meta, default=str))  # what ran: world, seed, config
     run.metrics["cpu_s"] = round(cpu, 3)
     run.metrics["cpu_per_robot_s"] = round(cpu / max(steps * p.dt, 1e-9), 4)
     _score(run)

@@ -20,10 +20,12 @@ import json
 import sys
 from pathlib import Path
 
+from nets.slam.world.profiles import NAMES as PROFILES
+
 from . import POSITIVE
 from .progress import Progress, lag_line
 
-RANGES = {"seed": 0, "duration": POSITIVE, "workers": 1, "threads": 1}
+RANGES = {"seed": 0, "duration": POSITIVE, "workers": 1, "threads": 1, "omega": POSITIVE}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -36,6 +38,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="seconds of robot time (default 120; with --bag: its first seconds, default all of "
                              "it)")  # fmt: skip
     parser.add_argument("--out", type=Path, required=True, help="output directory")
+    parser.add_argument("--profile", choices=PROFILES, default="constant",
+                        help="simulated rotation speed profile (pauses: stops and reversals; "
+                             "nets/slam/world/profiles.py)")  # fmt: skip
+    parser.add_argument("--omega", type=float, default=None,
+                        help="simulated nominal rotation speed, rad/s (default SimConfig's, 0.4)")  # fmt: skip
     parser.add_argument("--no-visual", action="store_true", help="odometry only: no visual correction")
     parser.add_argument("--workers", type=int, default=1,
                         help="worker processes on a loopback zenoh mesh (default 1: this process)")  # fmt: skip
@@ -89,10 +96,11 @@ def run(args: argparse.Namespace) -> int:
             check_new_run_dir(args.out)
         if args.bag is not None:
             recording = _read_bag(args)
+        sim = SimConfig(duration=duration, profile=args.profile, omega=args.omega or SimConfig.omega)
         if recording is not None and duration is not None and duration < recording.duration:
             recording = recording.first(duration)
         robot_s = recording.duration if recording is not None else (
-            SimConfig(duration=duration).resolved_duration(len(world.places)))  # fmt: skip
+            sim.resolved_duration(len(world.places)))  # fmt: skip
         check_duration(robot_s)
         args.out.mkdir(parents=True, exist_ok=True)
     except (InvalidEnvironment, OSError, ValueError) as e:  # FileExistsError is an OSError
@@ -112,8 +120,9 @@ def run(args: argparse.Namespace) -> int:
         print("  loading the compiled kernels (the first run after an install compiles them: under a minute)",
               file=sys.stderr, flush=True)  # fmt: skip
     try:
-        run_ = run_slam(env, args.seed, duration, visual=not args.no_visual, record_all=True, recording=recording,
-                        trace_dir=args.out if args.trace else None, on_step=progress, workers=args.workers,
+        run_ = run_slam(env, args.seed, duration, sim=sim, visual=not args.no_visual, record_all=True,
+                        recording=recording, trace_dir=args.out if args.trace else None, on_step=progress,
+                        workers=args.workers,
                         gateway_process=args.gateway_process, realtime=args.realtime, threads=args.threads)  # fmt: skip
     except PlacementError as e:  # more workers than the network has cores: refused before any process starts
         progress.done()
