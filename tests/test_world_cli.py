@@ -73,3 +73,12 @@ def test_a_laserscan_bag_carries_the_simulated_scanner_exactly(tmp_path):
     assert main(["sim", "--env", "2", "--duration", "2", "--out", str(tmp_path / "p.npz")]) == 0
     tan = np.tan(Recording.load(tmp_path / "p.npz").ray_bearings)
     np.testing.assert_allclose(np.diff(tan), np.diff(tan)[0], rtol=1e-9)
+
+
+def test_a_refused_bag_leaves_nothing_behind(tmp_path, capsys):
+    taken = tmp_path / "e2.bag"
+    taken.write_bytes(b"someone else's")
+    out = tmp_path / "e2.npz"
+    assert main(["sim", "--env", "2", "--duration", "1", "--out", str(out), "--to-bag", str(taken)]) == 2
+    assert str(taken) in capsys.readouterr().err
+    assert not out.exists() and taken.read_bytes() == b"someone else's"

@@ -61,6 +61,15 @@ def run(args: argparse.Namespace) -> int:
     except (InvalidEnvironment, ValueError) as e:
         print(f"neuromesh sim: error: {e}", file=sys.stderr)
         return 2
+    if args.to_bag:  # first: a refused bag leaves no .npz behind
+        from neuromesh.gateway.ros import RosInputError, write_bag
+
+        try:
+            path = write_bag(rec, args.to_bag, format=fmt, depth_as=depth_as)
+        except (RosInputError, ValueError, FileExistsError) as e:
+            print(f"neuromesh sim: error: {e}", file=sys.stderr)
+            return 2
+        print(f"wrote {path} ({fmt}, depth as {depth_as})")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     rec.save(args.out)
     dt = np.diff(rec.odom_t, prepend=0.0)
@@ -70,15 +79,6 @@ def run(args: argparse.Namespace) -> int:
         f"{rec.scans.shape[1]} rays, {len(rec.odom_t)} odometry samples, {len(env.places)} place(s); "
         f"odometry drift at the end {drift:+.1f} deg"
     )
-    if args.to_bag:
-        from neuromesh.gateway.ros import RosInputError, write_bag
-
-        try:
-            path = write_bag(rec, args.to_bag, format=fmt, depth_as=depth_as)
-        except (RosInputError, ValueError, FileExistsError) as e:
-            print(f"neuromesh sim: error: {e}", file=sys.stderr)
-            return 2
-        print(f"wrote {path} ({fmt}, depth as {depth_as})")
     if args.plot:
         from nets.slam.world.plot import plot_environment
 
