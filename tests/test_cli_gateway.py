@@ -2,12 +2,15 @@
 rmw_zenoh node does, scored against the node's ground-truth pose topic."""
 
 import json
+import os
+import signal
 import subprocess
 import sys
 import threading
 import time
 
 import numpy as np
+import pytest
 import zenoh
 
 from neuromesh.gateway.ros.live import zenoh_config
@@ -26,7 +29,9 @@ def _wait_matched(node: FakeNode, topic: str, ros_type: str, timeout: float) -> 
         time.sleep(0.02)
 
 
-def test_gateway_command_runs_live_topics_and_scores_the_heading(tmp_path):
+@pytest.mark.parametrize("ctrl_c", [False, True])
+def test_gateway_command_runs_live_topics_and_scores_the_heading(tmp_path, ctrl_c):
+    """ctrl_c: the user ends the session early; what ran is scored and written all the same."""
     ep, out = _endpoint(), tmp_path / "live"
     cmd = [sys.executable, "-c", "import sys; from neuromesh.cli import main; sys.exit(main(sys.argv[1:]))",
            "gateway", "--ros2", "--connect", ep, "--duration", str(DURATION), "--out", str(out), "--no-visual",
@@ -71,6 +76,9 @@ def test_gateway_command_runs_live_topics_and_scores_the_heading(tmp_path):
             stepping.wait(timeout=120)
             assert "step " in "".join(err), f"the gateway did not step: {''.join(err)}"
             rotating.set()
+            if ctrl_c:
+                time.sleep(1.5)
+                os.kill(proc.pid, signal.SIGINT)
             assert proc.wait(timeout=120) == 0, "".join(err)
             reader.join(10)
         finally:
@@ -78,10 +86,14 @@ def test_gateway_command_runs_live_topics_and_scores_the_heading(tmp_path):
             if proc.poll() is None:
                 proc.kill()
     m = json.loads((out / "metrics.json").read_text())
-    assert m["steps"] == int(DURATION * 1000)
+    ran = m["steps"] / 1000
+    if ctrl_c:
+        assert 0.5 < ran < DURATION - 0.5 and "stopped early (Ctrl-C)" in "".join(err)
+    else:
+        assert m["steps"] == int(DURATION * 1000)
     delivered = m["ros"]["delivered"]
     # ~100 odometry messages a second reached it for the whole run, and one scan in five
-    assert delivered["/odom"] > 50 * DURATION and delivered["/scan"] > 10 * DURATION, delivered
+    assert delivered["/odom"] > 50 * ran and delivered["/scan"] > 10 * ran, delivered
     assert m["ros"]["drops"] == {}
     # path integration of the published turn (~200 degrees over the run) against the published truth:
     # within a few degrees (the 100 ms decoding window, 5-degree cells, some ms of latency)

@@ -1,18 +1,21 @@
-"""Ctrl-C during a one-process run: one line, exit 130, and the trace it was writing closed and marked."""
+"""Ctrl-C during a one-process SLAM run: the first ends it early, scored and written as usual (a live
+robot session keeps what it ran); a second aborts with one line and exit 130. Either way the trace it
+was writing is closed and its manifest says how it ended."""
 
+import json
 import os
 import signal
 import subprocess
 import sys
 import threading
+import time
 
 from neuromesh import trace
 
 
-def test_ctrl_c_closes_the_trace_and_says_so(tmp_path):
-    out = tmp_path / "run"
+def _start(out, *extra):
     cmd = [sys.executable, "-c", "import sys; from neuromesh.cli import main; sys.exit(main())", "slam",
-           "--duration", "300", "--trace", "--out", str(out)]  # fmt: skip
+           "--duration", "300", "--trace", "--out", str(out), *extra]  # fmt: skip
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
     err, stepping = [], threading.Event()
 
@@ -24,18 +27,44 @@ def test_ctrl_c_closes_the_trace_and_says_so(tmp_path):
 
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
+    assert stepping.wait(120), "".join(err)
+    return proc, err, reader
+
+
+def test_ctrl_c_ends_the_run_early_and_keeps_it(tmp_path):
+    out = tmp_path / "run"
+    proc, err, reader = _start(out)
     try:
-        assert stepping.wait(120), "".join(err)
         os.kill(proc.pid, signal.SIGINT)
-        assert proc.wait(60) == 130
+        assert proc.wait(120) == 0, "".join(err)[-2000:]
     finally:
         if proc.poll() is None:
             proc.kill()
     reader.join(10)
     text = "".join(err)
-    assert "Traceback" not in text and text.rstrip().endswith("neuromesh slam: interrupted"), text[-2000:]
+    assert "Traceback" not in text and "stopped early (Ctrl-C)" in text, text[-2000:]
+    m = json.loads((out / "metrics.json").read_text())
+    assert 1000 <= m["steps"] < 300_000 and m["heading_error_mean_deg"] < 10
+    assert (out / "heading.png").exists()
     tr = trace.open(out)
-    assert tr.status == "failed" and tr.manifest["error"] == "interrupted (Ctrl-C)"
-    assert all(f.closed for f in tr.files) and 500 <= tr.end_step < 300_000
+    assert tr.status == "stopped" and tr.end_step == m["steps"] and all(f.closed for f in tr.files)
     steps, _ = tr.spikes("hd")
     assert steps.size > 0 and steps.max() <= tr.end_step
+
+
+def test_a_second_ctrl_c_aborts_in_one_line(tmp_path):
+    out = tmp_path / "run"
+    proc, err, reader = _start(out)
+    try:
+        os.kill(proc.pid, signal.SIGINT)
+        time.sleep(0.01)
+        os.kill(proc.pid, signal.SIGINT)
+        rc = proc.wait(120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    reader.join(10)
+    text = "".join(err)
+    assert rc == 130 and "Traceback" not in text and text.rstrip().endswith("neuromesh slam: interrupted"), text
+    tr = trace.open(out)  # closed on the way out, stopped or interrupted depending on where the second one hit
+    assert tr.status in ("stopped", "failed") and all(f.closed for f in tr.files)

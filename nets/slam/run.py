@@ -17,6 +17,7 @@ from neuromesh.gateway.recording import Recording
 from neuromesh.gateway.streams import LiveStreams
 from neuromesh.inputs import SpikeSchedule
 from neuromesh.machine import physical_memory
+from neuromesh.runtime.actor import EarlyStop
 from neuromesh.runtime.local import RunResult, run_local, warm_up
 
 from . import decode
@@ -95,6 +96,7 @@ def run_slam(
     trace_dir=None,
     on_step: Callable[[int], None] | None = None,
     threads: int | None = None,
+    stop: EarlyStop | None = None,
 ) -> SlamRun:
     """Simulate ``env`` (or take ``recording``, e.g. from a ROS bag, its first ``duration`` seconds if
     given; ``env`` is then optional and only used to score the map), run the network, decode and score it.
@@ -108,7 +110,8 @@ def run_slam(
     ``gateway_process``, runs in one more process of its own that publishes the spikes step by step
     (paced by the wall clock with ``realtime``). ``threads``: how many threads step the network in one
     process (default: the machine's cores), or in each worker process (default 1); the spikes do not
-    depend on it.
+    depend on it. ``stop``: in one process, a request (e.g. Ctrl-C on a live run) ends the run early and
+    it is decoded up to there.
     """
     environment = None if env is None else load_environment(env)
     if live is not None:
@@ -160,8 +163,8 @@ def run_slam(
         warm_up(net, threads, lambda m: GatewaySource(m, net.n_gids, spec.gateway(net, recording)))
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     if workers > 1 or gateway_process:
-        if live is not None:
-            raise ValueError("a live run uses one process; use workers=1")
+        if live is not None or stop is not None:
+            raise ValueError("a live run, or one that may stop early, uses one process; use workers=1")
         if realtime and not gateway_process:
             raise ValueError("realtime on worker processes needs gateway_process=True: the gateway's process "
                              "paces the mesh (the shipped schedule of a plain mesh run has no clock)")  # fmt: skip
@@ -180,11 +183,12 @@ def run_slam(
     else:
         kw = {"trace_dir": trace_dir} if trace_dir is not None else {}
         result = run_local(net, steps, source=lambda m: GatewaySource(m, net.n_gids, gateway, realtime=spec.realtime),
-                           on_step=on_step, threads=threads, **kw)  # fmt: skip
+                           on_step=on_step, threads=threads, stop=stop, **kw)  # fmt: skip
     total = time.perf_counter() - t_wall
     cpu = getattr(result, "cpu_s", None) or (time.process_time() - t_cpu)  # a mesh reports all its workers
     if live is not None:
         recording, t0 = live.to_recording(gateway.t0), 0.0
+    steps = result.steps  # fewer when asked to stop early
     run = SlamRun(environment, recording, p, result, steps, result.wall_s, int(round(window_s / p.dt)), t0,
                   setup_s=max(0.0, total - result.wall_s))  # fmt: skip
     run.metrics["gateway"] = dict(gateway.counters)
@@ -225,7 +229,8 @@ def _score(run: SlamRun) -> None:
         m["heading_error_mean_deg"] = float(e.mean()) if e.size else float("nan")
         m["heading_error_std_deg"] = float(e.std()) if e.size else float("nan")
         m["heading_error_final_deg"] = float(e[-1]) if e.size else float("nan")
-    w = r["place->map:w"].values[-1].reshape(p.n_places, -1)
+    samples = r["place->map:w"]  # every 1 % of the run: a run stopped early has its last one (or none yet)
+    w = (samples.values[-1] if len(samples.values) else np.zeros(len(samples.ids), np.int64)).reshape(p.n_places, -1)
     run.map_levels = [decode.map_levels(w[k], p.n_levels, p.map_vth) for k in range(p.n_places)]
     m.update(_steps_and_resources(run))
     run.metrics.update(m)

@@ -47,9 +47,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from nets.slam.plots import write_all
     from nets.slam.run import check_duration, run_slam
+    from neuromesh.cli.interrupt import ctrl_c_stops
     from neuromesh.cli.progress import Progress, lag_line
     from neuromesh.gateway.ros.live import ROUTER_ENDPOINT, Ros2LiveSource
     from neuromesh.gateway.streams import LiveStreams
+    from neuromesh.runtime.actor import EarlyStop
 
     streams = LiveStreams()
     try:
@@ -74,17 +76,20 @@ def run(args: argparse.Namespace) -> int:
         print(f"neuromesh gateway: {e}", file=sys.stderr)
         return 2
     progress = Progress(int(round(args.duration / 0.001)))
-    with source:
+    stop = EarlyStop()
+    with source, ctrl_c_stops(stop, "neuromesh gateway"):
         print(f"neuromesh gateway: listening on ROS 2 domain {args.domain} ({args.mode}), running "
-              f"{args.duration:g} s", file=sys.stderr)  # fmt: skip
+              f"{args.duration:g} s (Ctrl-C ends it early and keeps what ran)", file=sys.stderr)  # fmt: skip
         run_ = run_slam(None, duration=args.duration, live=streams, visual=not args.no_visual, record_all=True,
-                        on_step=progress)  # fmt: skip
+                        on_step=progress, stop=stop)  # fmt: skip
         ros = {"delivered": dict(source.delivered), "drops": source.drops}
     progress.done()
     args.out.mkdir(parents=True, exist_ok=True)
     run_.metrics["ros"] = ros
     (args.out / "metrics.json").write_text(json.dumps(run_.metrics, indent=2, default=float))
     write_all(run_, args.out)
+    if stop.at is not None:
+        print(f"  stopped early (Ctrl-C) after {run_.steps * 0.001:.1f} s of {args.duration:g}", file=sys.stderr)
     print(f"  {ros['delivered']} messages, drops {ros['drops']}; {lag_line(run_.metrics['gateway'])}; wrote "
           f"{args.out}", file=sys.stderr)  # fmt: skip
     return 0

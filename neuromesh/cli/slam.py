@@ -16,13 +16,16 @@ trace of every group (read it with neuromesh.trace.open(DIR) or `neuromesh trace
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from pathlib import Path
 
 from nets.slam.world.profiles import NAMES as PROFILES
 
+from ..runtime.actor import EarlyStop
 from . import POSITIVE
+from .interrupt import ctrl_c_stops
 from .progress import Progress, lag_line
 
 RANGES = {"seed": 0, "duration": POSITIVE, "workers": 1, "threads": 1, "omega": POSITIVE}
@@ -119,11 +122,14 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet and args.workers == 1 and not args.gateway_process:
         print("  loading the compiled kernels (the first run after an install compiles them: under a minute)",
               file=sys.stderr, flush=True)  # fmt: skip
+    one_process = args.workers == 1 and not args.gateway_process
+    stop = EarlyStop() if one_process else None  # on a mesh, Ctrl-C aborts (the launcher's signal handling)
     try:
-        run_ = run_slam(env, args.seed, duration, sim=sim, visual=not args.no_visual, record_all=True,
-                        recording=recording, trace_dir=args.out if args.trace else None, on_step=progress,
-                        workers=args.workers,
-                        gateway_process=args.gateway_process, realtime=args.realtime, threads=args.threads)  # fmt: skip
+        with ctrl_c_stops(stop, "neuromesh slam") if stop is not None else contextlib.nullcontext():
+            run_ = run_slam(env, args.seed, duration, sim=sim, visual=not args.no_visual, record_all=True,
+                            recording=recording, trace_dir=args.out if args.trace else None, on_step=progress,
+                            workers=args.workers, gateway_process=args.gateway_process, realtime=args.realtime,
+                            threads=args.threads, stop=stop)  # fmt: skip
     except PlacementError as e:  # more workers than the network has cores: refused before any process starts
         progress.done()
         print(f"neuromesh slam: --workers {args.workers}: {e}", file=sys.stderr)
@@ -150,5 +156,7 @@ def run(args: argparse.Namespace) -> int:
           file=sys.stderr)  # fmt: skip
     if args.realtime:
         print(f"  {lag_line(m['gateway'])}", file=sys.stderr)
+    if stop is not None and stop.at is not None:
+        print(f"  stopped early (Ctrl-C): {m['steps']} of {steps_hint} steps ran and were scored", file=sys.stderr)
     print(f"  wrote {args.out / 'metrics.json'} and {', '.join(p.name for p in paths)}", file=sys.stderr)
     return 0

@@ -12,6 +12,7 @@ processes); the actor never knows which.
 from __future__ import annotations
 
 import asyncio
+import threading
 import time
 from collections.abc import Callable
 from typing import Protocol
@@ -36,6 +37,27 @@ class Unit(Protocol):
 
 class Transport(Protocol):
     def send(self, dst: int, packet: Packet) -> None: ...
+
+
+class EarlyStop:
+    """Ends an in-process run before its last step, at one step every actor reaches (Ctrl-C on a live run
+    that should keep what it ran). ``request()`` may come from any thread or a signal handler; the first
+    actor to look afterwards fixes the last step at one past the furthest actor's. Every actor then has all
+    its inputs up to there (each upstream runs to it too), and none waits for a step that nobody sends."""
+
+    def __init__(self) -> None:
+        self._asked = threading.Event()
+        self.actors: list[Actor] = []
+        self.at: int | None = None  # the run's last step, once fixed
+
+    def request(self) -> None:
+        self._asked.set()
+
+    def last(self) -> int | None:
+        """The last step to run (None: not asked to stop)."""
+        if self.at is None and self._asked.is_set():
+            self.at = max(a.last_step for a in self.actors) + 1
+        return self.at
 
 
 class Actor:
@@ -67,6 +89,7 @@ class Actor:
         self.block_limit: Callable[[int], int] | None = None  # last step a block may end on, given its first
         self.skip = False  # a source fused into its batch: nothing left to run
         self.progress: Callable[[int], None] | None = None  # told the last completed step (e.g. a progress line)
+        self.stop: EarlyStop | None = None
 
     async def run(self, n_steps: int) -> None:
         if self.skip:
@@ -74,7 +97,10 @@ class Actor:
         if self.fused_source is not None:
             return await self.run_fused(n_steps)
         inbox, unit, send, me, neighbours = self.inbox, self.unit, self.transport.send, self.id, self.neighbours
+        stop = self.stop
         for t in range(self.first_step, self.first_step + n_steps):
+            if stop is not None and (last := stop.last()) is not None and t > last:
+                break
             if inbox.ready(t - 1):
                 packets = inbox.take(t - 1)
                 if t % YIELD_EVERY == 0:
@@ -113,6 +139,13 @@ class Actor:
         spk_out = np.zeros(max(BLOCK * 16, 2 * len(unit.gids)), np.int64)
         pending = None  # inputs already taken from the source but not yet stepped (a block cut short)
         while t <= last:
+            if self.stop is not None and (at := self.stop.last()) is not None:
+                if t > at:
+                    break
+                last = at
+                if pending is not None and len(pending[0]) - 1 > last - t + 1:  # inputs taken beyond the stop
+                    m = last - t + 1
+                    pending = (pending[0][: m + 1], pending[1][: pending[0][m]])
             if pending is None:
                 end = min(last, t + BLOCK - 1, self.block_limit(t) if self.block_limit else last)
                 pending = src.block(t, end - t + 1)

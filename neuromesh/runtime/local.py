@@ -21,7 +21,7 @@ from ..network import Network
 from ..packet import Packet
 from ..trace.probes import BatchRecorder, ProbeData, TraceOptions, merge
 from ..trace.run import RunTrace, WorkerTrace
-from .actor import Actor, Transport, Unit
+from .actor import Actor, EarlyStop, Transport, Unit
 from .compile_lock import compile_lock
 from .plan import Plan, make_plan
 from .source import ScheduleSource, Source
@@ -74,6 +74,7 @@ def run_local(
     trace: TraceOptions | None = None,
     tap: TapPublisher | None = None,
     threads: int | None = None,
+    stop: EarlyStop | None = None,
 ) -> RunResult:
     """Map ``net``, run ``steps`` steps in this process, return the probes' data and the core counters.
 
@@ -82,7 +83,9 @@ def run_local(
     ``trace_dir`` writes a run directory (manifest, one trace file per worker; ``trace`` sets how, see
     docs/trace-format.md); ``tap`` publishes each step's spikes on zenoh while someone subscribes.
     ``threads``: how many parts of a batch may step at once (CoreBatch.set_parts); default numba's thread
-    count, i.e. this machine's cores unless NUMBA_NUM_THREADS says otherwise.
+    count, i.e. this machine's cores unless NUMBA_NUM_THREADS says otherwise. ``stop``: asked to
+    (``stop.request()``, e.g. from a Ctrl-C handler), the run ends early at one step every actor reaches;
+    the result's ``steps`` is that step and a trace's manifest says ``stopped``.
     """
     if not isinstance(steps, int) or steps < 0:
         raise ValueError(f"steps must be a non-negative integer, got {steps!r}")
@@ -106,6 +109,10 @@ def run_local(
         transport.inboxes = {a.id: a.inbox for a in actors}
         if on_step is not None and batches:
             actors[min(batches)].progress = on_step
+        if stop is not None:
+            stop.actors = actors
+            for a in actors:
+                a.stop = stop
 
         async def main() -> None:
             async with asyncio.TaskGroup() as tg:
@@ -123,9 +130,10 @@ def run_local(
             r.finish()
         if tap is not None:
             tap.close()
+        done = steps if stop is None or stop.at is None else min(stop.at, steps)
         if run_trace is not None:
-            run_trace.close(None if error is not None else steps, error)
-    return RunResult(merge(net, net.probes, recorders), built.counters(mapping), steps, wall, mapping, plan,
+            run_trace.close(None if error is not None else done, error, stopped=done < steps)
+    return RunResult(merge(net, net.probes, recorders), built.counters(mapping), done, wall, mapping, plan,
                      built.synapse_bytes)  # fmt: skip
 
 

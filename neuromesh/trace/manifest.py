@@ -1,9 +1,9 @@
 """The run directory's ``manifest.json``: what ran, where, with what, and whether it finished.
 
-Written when the run starts (``status: "running"``) and rewritten when it ends (``"complete"`` or
-``"failed"`` with the error), each time through a temporary file and ``os.replace``, so a reader
-always sees a whole manifest. A run that was killed keeps ``"running"``; its trace files say how far
-each worker got. Fields: docs/trace-format.md.
+Written when the run starts (``status: "running"``) and rewritten when it ends (``"complete"``,
+``"stopped"`` when asked to end early at ``last_step``, or ``"failed"`` with the error), each time
+through a temporary file and ``os.replace``, so a reader always sees a whole manifest. A run that was
+killed keeps ``"running"``; its trace files say how far each worker got. Fields: docs/trace-format.md.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ FORMAT = "neuromesh-run"
 VERSION = 1
 MANIFEST = "manifest.json"
 NETWORK_FILE = "network.nmnet"
-STATUSES = ("running", "complete", "failed")
+STATUSES = ("running", "complete", "stopped", "failed")
 
 
 def new_run_id() -> str:

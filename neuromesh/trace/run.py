@@ -53,11 +53,12 @@ class RunTrace:
         """The writer of the worker that runs ``actor``."""
         return self.writers[int(self.plan.actor_worker[actor])]
 
-    def close(self, last_step: int | None, error: BaseException | None = None) -> None:
-        """Close every file (an ``end`` frame each) and record in the manifest how the run ended."""
+    def close(self, last_step: int | None, error: BaseException | None = None, stopped: bool = False) -> None:
+        """Close every file (an ``end`` frame each) and record in the manifest how the run ended (``stopped``:
+        asked to end early, at ``last_step``)."""
         for w in self.writers.values():
             w.close(last_step)
-        status = "complete" if error is None else "failed"
+        status = "failed" if error is not None else "stopped" if stopped else "complete"
         why = None if error is None else "interrupted (Ctrl-C)" if isinstance(error, KeyboardInterrupt) else repr(error)
         finish_manifest(self.run_dir, self.manifest, status, last_step, why)
 
