@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import sys
 
 # name -> module providing ``add_arguments(parser)`` and ``run(args) -> int``, and optionally ``RANGES``
@@ -74,6 +75,9 @@ def run_checked(args: argparse.Namespace, module, prog: str) -> int:
     try:
         return int(module.run(args) or 0)
     except KeyboardInterrupt:
+        # an interrupt inside the event loop leaves tasks whose exception asyncio would report at exit, with a
+        # traceback, after this line: noise once the user has chosen to abort
+        logging.getLogger("asyncio").disabled = True
         print(f"\n{prog}: interrupted", file=sys.stderr)
         return 130
 

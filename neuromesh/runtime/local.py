@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import signal
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -126,15 +129,33 @@ def run_local(
         raise
     finally:
         wall = time.perf_counter() - t0
-        for r in recorders:
-            r.finish()
-        if tap is not None:
-            tap.close()
-        done = steps if stop is None or stop.at is None else min(stop.at, steps)
-        if run_trace is not None:
-            run_trace.close(None if error is not None else done, error, stopped=done < steps)
+        with _interrupts_deferred():
+            for r in recorders:
+                r.finish()
+            if tap is not None:
+                tap.close()
+            done = steps if stop is None or stop.at is None else min(stop.at, steps)
+            if run_trace is not None:
+                run_trace.close(None if error is not None else done, error, stopped=done < steps)
     return RunResult(merge(net, net.probes, recorders), built.counters(mapping), done, wall, mapping, plan,
                      built.synapse_bytes)  # fmt: skip
+
+
+@contextlib.contextmanager
+def _interrupts_deferred():
+    """Ctrl-C while a run closes its records is raised once they are closed: cut short, the trace would
+    keep 'running' and its files no end. Only the main thread may set handlers: elsewhere nothing changes."""
+    if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        yield
+        return
+    got = []
+    old = signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+        if got:
+            raise KeyboardInterrupt
 
 
 @dataclass
