@@ -38,6 +38,9 @@ def test_every_step_is_cheap_and_mesh_reports_are_kept(monkeypatch, capsys):
     err = capsys.readouterr().err
     assert [line.split()[1] for line in err.split("\r")[1:]] == ["500/10000", "1000/10000", "1737/10000",
                                                                  "2290/10000", "2801/10000"]  # fmt: skip
+    p(9_800)
+    p(10_000)  # the last step is always shown, however soon after the last report (a fused block's end)
+    assert "step 10000/10000 (100%)" in capsys.readouterr().err
     p.done()
     assert capsys.readouterr().err == "\n"
     quiet = progress.Progress(10, enabled=False)

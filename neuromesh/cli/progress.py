@@ -18,7 +18,7 @@ class Progress:
 
     def __call__(self, t: int) -> None:
         """After step t: every step in one process, about twice a second from a mesh's worker 0."""
-        if not self.enabled or t < self._next:
+        if not self.enabled or (t < self._next and t != self.total):
             return
         self._next = t + 500
         now = time.perf_counter()
