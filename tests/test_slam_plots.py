@@ -7,6 +7,7 @@ import numpy as np
 from nets.slam.plots import _unwrapped_line, odometry_alone, write_all
 from nets.slam.run import run_slam
 from neuromesh.gateway.recording import Recording
+from neuromesh.runtime.actor import EarlyStop
 
 
 def test_odometry_alone_integrates_the_gyro_from_the_true_start():
@@ -30,3 +31,13 @@ def test_every_picture_is_written_and_the_correction_beats_odometry_alone(tmp_pa
     odo = np.degrees(np.abs(np.angle(np.exp(1j * (odometry_alone(run) - run.truth)))))
     late = run.t - run.t[0] > 18  # after the correction started (one revolution, ~16 s)
     assert run.error_deg[late].mean() < odo[late].mean()
+
+
+def test_a_run_stopped_at_once_still_writes_its_pictures(tmp_path):
+    """Ctrl-C before the first step (e.g. while the kernels load): one step runs, nothing can be decoded,
+    and the plots are written empty rather than failing after the run."""
+    stop = EarlyStop()
+    stop.request()
+    run = run_slam("2", 0, 5.0, stop=stop)
+    assert run.steps == 1 and len(run.t) == 0 and np.isnan(run.metrics["heading_error_mean_deg"])
+    assert len(write_all(run, tmp_path)) == 4

@@ -33,7 +33,7 @@ def odometry_alone(run: SlamRun) -> np.ndarray:
 
 def heading_plot(run: SlamRun, path: Path) -> None:
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    t = run.t - run.t[0]
+    t = run.t - run.t[0] if len(run.t) else run.t  # empty: stopped before one decoding window had run
     a1.plot(t, np.degrees(decode.wrap(run.heading)) % 360, ".", ms=2, label="SNN (HD population vector)")
     if run.truth is not None:
         a1.plot(t, _unwrapped_line(np.degrees(run.truth) % 360), "-", lw=1, color="k", label="ground truth")
