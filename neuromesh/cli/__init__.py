@@ -6,6 +6,7 @@ import argparse
 import importlib
 import logging
 import sys
+from pathlib import Path
 
 # name -> module providing ``add_arguments(parser)`` and ``run(args) -> int``, and optionally ``RANGES``
 # (see ``out_of_range``); the first line of the module docstring is the help text.
@@ -62,6 +63,12 @@ def out_of_range(args: argparse.Namespace, ranges: dict[str, int | str]) -> str 
             need = "a positive number" if bound == POSITIVE else f">= {bound}"
             return f"--{dest.replace('_', '-')} must be {need}, got {v}"
     return None
+
+
+def check_out_dir(path: Path) -> None:
+    """An output directory may exist (its files are written again), but not as a file."""
+    if path.exists() and not path.is_dir():
+        raise NotADirectoryError(f"--out {path}: exists and is not a directory")
 
 
 def run_checked(args: argparse.Namespace, module, prog: str) -> int:

@@ -20,7 +20,7 @@ import json
 import sys
 from pathlib import Path
 
-from . import POSITIVE
+from . import POSITIVE, check_out_dir
 
 RANGES = {"duration": POSITIVE, "domain": 0}
 
@@ -56,8 +56,7 @@ def run(args: argparse.Namespace) -> int:
     streams = LiveStreams()
     try:
         check_duration(args.duration)
-        if args.out.exists() and not args.out.is_dir():
-            raise ValueError(f"--out {args.out}: exists and is not a directory")
+        check_out_dir(args.out)
         source = Ros2LiveSource(
             on_odom=streams.push_odom,
             on_scan=streams.push_scan,
@@ -72,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
             mode=args.mode,
             connect=tuple(args.connect or (ROUTER_ENDPOINT,)),
         )
-    except ValueError as e:
+    except (ValueError, OSError) as e:
         print(f"neuromesh gateway: {e}", file=sys.stderr)
         return 2
     progress = Progress(int(round(args.duration / 0.001)))

@@ -2,33 +2,18 @@
 
 from __future__ import annotations
 
-import contextlib
-import signal
 import sys
-import threading
 
 from ..runtime.actor import EarlyStop
+from ..runtime.signals import handling, once_then_interrupt
 
 
-@contextlib.contextmanager
 def ctrl_c_stops(stop: EarlyStop, prog: str):
     """While the block runs, the first SIGINT asks ``stop`` to end the run at the next step every actor
-    reaches (it is then decoded and written as usual); a second raises KeyboardInterrupt. Only the main
-    thread may set handlers: elsewhere this does nothing."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    asked = []
+    reaches (it is then decoded and written as usual); a second raises KeyboardInterrupt."""
 
-    def handler(signum, frame):
-        if asked:
-            raise KeyboardInterrupt
-        asked.append(signum)
+    def first(signum: int) -> None:
         stop.request()
         print(f"\n{prog}: stopping at the next step and keeping what ran (Ctrl-C again to abort)", file=sys.stderr)
 
-    old = signal.signal(signal.SIGINT, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, old)
+    return handling(once_then_interrupt(first))

@@ -24,7 +24,7 @@ from pathlib import Path
 from nets.slam.world.profiles import NAMES as PROFILES
 
 from ..runtime.actor import EarlyStop
-from . import POSITIVE
+from . import POSITIVE, check_out_dir
 from .interrupt import ctrl_c_stops
 from .progress import Progress, lag_line
 
@@ -93,8 +93,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         env = args.env or (None if args.bag is not None else "2")
         world = None if env is None else load_environment(env)
-        if args.out.exists() and not args.out.is_dir():
-            raise NotADirectoryError(f"--out {args.out}: exists and is not a directory")
+        check_out_dir(args.out)
         if args.trace:  # the metrics and plots may be written again, a trace may not
             check_new_run_dir(args.out)
         if args.bag is not None:

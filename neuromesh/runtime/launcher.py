@@ -21,7 +21,6 @@ return. The caller gets a ``MeshResult`` or a ``MeshError`` that carries the par
 
 from __future__ import annotations
 
-import contextlib
 import json
 import logging
 import os
@@ -31,7 +30,6 @@ import signal
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -59,6 +57,7 @@ from ..transport.session import session as zenoh_session
 from ..transport.zenoh_config import DEFAULT_LEASE_MS, free_ports, mesh_config, read_config
 from .local import RunResult
 from .plan import make_plan
+from .signals import handling, once_then_interrupt
 from .worker import lost_message
 
 log = logging.getLogger(__name__)
@@ -270,7 +269,10 @@ class Launcher:
                         "pids": {str(k): p for k, p in info.pids.items()}}, indent=1))  # fmt: skip
                 if self.on_ready is not None:
                     self.on_ready(info)
-                with _signals_to(events):
+                # SIGINT and SIGTERM become an event of the watch loop (an abort: the workers report what they
+                # have and the manifest says why), not an exception that would leave the record 'running'
+                on_signal = once_then_interrupt(lambda s: events.put(("signal", signal.Signals(s).name)))
+                with handling(on_signal, (signal.SIGINT, signal.SIGTERM)):
                     results, errors, gone = self._watch(session, events, procs, logs)
                 session.put(keys.control(self.run_id), control.command("stop"),
                             congestion_control=zenoh.CongestionControl.BLOCK)  # fmt: skip
@@ -410,30 +412,6 @@ class Launcher:
                     for chunk in part.chunks:
                         tw.write_chunk(part.actor, chunk)
                 tw.close(r.last_step)
-
-
-@contextlib.contextmanager
-def _signals_to(events: queue.Queue):
-    """SIGINT and SIGTERM become an event of the watch loop (an abort: the workers report what they have and
-    the manifest says why), not an exception that would leave the run's record 'running'; a second one
-    raises KeyboardInterrupt. Only the main thread may set handlers: elsewhere this does nothing."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    seen = []
-
-    def handler(signum, frame):
-        if seen:
-            raise KeyboardInterrupt
-        seen.append(signum)
-        events.put(("signal", signal.Signals(signum).name))
-
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
 
 
 def _tail(path: Path, n: int = 6) -> str:

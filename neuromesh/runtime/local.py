@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import asyncio
-import contextlib
-import signal
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -27,6 +24,7 @@ from ..trace.run import RunTrace, WorkerTrace
 from .actor import Actor, EarlyStop, Transport, Unit
 from .compile_lock import compile_lock
 from .plan import Plan, make_plan
+from .signals import handling
 from .source import ScheduleSource, Source
 
 if TYPE_CHECKING:  # zenoh is imported only by runs that tap
@@ -129,7 +127,10 @@ def run_local(
         raise
     finally:
         wall = time.perf_counter() - t0
-        with _interrupts_deferred():
+        # Ctrl-C while the records close is raised once they are closed: cut short, the trace would keep
+        # 'running' and its files no end
+        deferred: list[int] = []
+        with handling(deferred.append):
             for r in recorders:
                 r.finish()
             if tap is not None:
@@ -137,25 +138,10 @@ def run_local(
             done = steps if stop is None or stop.at is None else min(stop.at, steps)
             if run_trace is not None:
                 run_trace.close(None if error is not None else done, error, stopped=done < steps)
+        if deferred:
+            raise KeyboardInterrupt
     return RunResult(merge(net, net.probes, recorders), built.counters(mapping), done, wall, mapping, plan,
                      built.synapse_bytes)  # fmt: skip
-
-
-@contextlib.contextmanager
-def _interrupts_deferred():
-    """Ctrl-C while a run closes its records is raised once they are closed: cut short, the trace would
-    keep 'running' and its files no end. Only the main thread may set handlers: elsewhere nothing changes."""
-    if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
-        yield
-        return
-    got = []
-    old = signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, old)
-        if got:
-            raise KeyboardInterrupt
 
 
 @dataclass
