@@ -126,6 +126,9 @@ class Worker:
         if present:
             return
         if who == keys.LAUNCHER:
+            # logged even when another failure came first: the launcher's token and a peer's (a peer that saw
+            # the launcher go and left) vanish over different links, in either order
+            log.warning("worker %d: the launcher is gone (its liveliness token vanished)", self.o.worker)
             self._fail(MeshAbort("the launcher is gone (its liveliness token vanished)"))
             self._stopped.set()
         elif self.state == "running" and self.job is not None and who.isdecimal() and int(who) < self.job.n_workers:
