@@ -18,7 +18,7 @@ RULES = [
 ]
 
 
-def _cx(rng: np.random.Generator, **kw) -> Compartment:
+def _cx(rng: np.random.Generator, forget: float = 0.0, **kw) -> Compartment:
     noise = None
     if rng.random() < 0.2:
         noise = Noise(
@@ -35,32 +35,36 @@ def _cx(rng: np.random.Generator, **kw) -> Compartment:
         vmax_exp=int(rng.choice([7, 7, 1])),
         noise=noise,
     )
+    if forget and rng.random() < forget:  # one that forgets everything in one step (CoreBatch.lazym)
+        args.update(du=4096, dv=4096, bias=0, refract=1, noise=None)
     args.update(kw)
     return Compartment(**args)
 
 
-def _tree(rng: np.random.Generator) -> Neuron:
+def _tree(rng: np.random.Generator, forget: float) -> Neuron:
     op = str(rng.choice(["ADD", "OR", "AND", "PASS", "BLOCK", "MIN", "MAX"]))
-    a = _cx(rng, thr_mode=str(rng.choice(["spike", "pass_v"])), stack_out=str(rng.choice(["v", "u"])))
-    b = _cx(rng, thr_mode=str(rng.choice(["spike", "pass_v"])))
+    a = _cx(rng, forget, thr_mode=str(rng.choice(["spike", "pass_v"])), stack_out=str(rng.choice(["v", "u"])))
+    b = _cx(rng, forget, thr_mode=str(rng.choice(["spike", "pass_v"])))
     two = op in ("PASS", "BLOCK") or rng.random() < 0.5
-    comps = {"soma": _cx(rng), "a": a}
+    comps = {"soma": _cx(rng, forget), "a": a}
     if two:
         comps["b"] = b
         if rng.random() < 0.4:  # a deeper tree: b has its own child
-            comps["bb"] = _cx(rng, thr_mode="pass_v")
+            comps["bb"] = _cx(rng, forget, thr_mode="pass_v")
             return Neuron(comps | {}, {"soma": Join(op, "a", "b"), "b": Join("ADD", "bb")})
     return Neuron(comps, {"soma": Join(op, "a", "b" if two else None)})
 
 
-def random_network(seed: int, learning: bool = True, neurons: int = 7) -> tuple[Network, SpikeSchedule, int]:
-    """(network, input schedule, steps) drawn from ``seed``; each group has 1 .. ``neurons`` - 1 neurons."""
+def random_network(seed: int, learning: bool = True, neurons: int = 7,
+                   forget: float = 0.0) -> tuple[Network, SpikeSchedule, int]:  # fmt: skip
+    """(network, input schedule, steps) drawn from ``seed``; each group has 1 .. ``neurons`` - 1 neurons;
+    ``forget``: the share of compartments that forget everything in one step (0: as drawn, ~0.5 %)."""
     rng = np.random.default_rng(seed)
     net = Network(name=f"rand{seed}", seed=int(rng.integers(0, 2**31)))
     net.input("in", int(rng.integers(1, 6)))
     n_groups = int(rng.integers(1, 4))
     for gi in range(n_groups):
-        proto = _tree(rng) if rng.random() < 0.5 else _cx(rng)
+        proto = _tree(rng, forget) if rng.random() < 0.5 else _cx(rng, forget)
         net.group(f"g{gi}", int(rng.integers(1, neurons)), proto)
     names = [g for g in net.groups]
     targets = []

@@ -232,7 +232,7 @@ def _part(t, seed, part, lo, hi, shared, cnt, syn_ev):
     the arrays all parts use (step's, one tuple: with 30 arguments or more CPython passes them as *args,
     which numba cannot inline)."""
     (starts, n_axons, srcs, n_srcs, part_ptr, s_post, s_wact, s_delay, cfg, prm, gid, live, parent, core_ptr, u, v,
-     ref, Q, val, spk, spk_buf, fired_t, cx_core, visit, qmask, pokem) = shared  # fmt: skip
+     ref, Q, val, spk, spk_buf, fired_t, cx_core, visit, qmask, pokem, lazym, pendm) = shared  # fmt: skip
     _deliver(t, lo, hi, part, starts, n_axons, srcs, n_srcs, part_ptr, s_post, s_wact, s_delay, Q, qmask, cx_core,
              core_ptr, syn_ev)  # fmt: skip
     for k in range(syn_ev.shape[0]):
@@ -245,14 +245,19 @@ def _part(t, seed, part, lo, hi, shared, cnt, syn_ev):
     for wi in range(lo >> 6, (hi + 63) >> 6):
         poked = pokem[wi]  # this word's pokes: from earlier words, then from its own children below
         fed = qm[wi]  # who has input: a non-zero slot always has its bit (set by its first event)
+        lazy = lazym[wi]
+        pend = pendm[wi]
+        stale = lazy & ~pend  # forgetful ones not updated in the last step: their stored state reads as 0
         m = visit[wi] | fed | poked
+        seen = m
         qm[wi] = 0
         pokem[wi] = 0
         keep = np.uint64(0)
         while m != 0:
             i = wi * 64 + np.int64(trailing_zeros(m))
             m &= m - _ONE
-            lv = live[i]
+            forgot = stale & _bit(i) != 0
+            lv = LIVE_NO if forgot else live[i]
             q = 0
             if fed & _bit(i):  # the slot is read only where it was written: most visits skip a cold row
                 q = _wrap(qrow[i], fx.Q_BITS)
@@ -267,7 +272,7 @@ def _part(t, seed, part, lo, hi, shared, cnt, syn_ev):
             if g >= C_LEAF_U:
                 # a leaf (dendrite without children or noise, no AND join): most of a tree's updates, on
                 # the compact config; the same arithmetic as _general with J = 0
-                ui, vi, ri = u[i], v[i], ref[i]
+                ui, vi, ri = (0, 0, 0) if forgot else (u[i], v[i], ref[i])
                 if ui == 0 and vi == 0 and ri == 0 and q == 0 and cfg[i, C_BIAS] == 0:
                     val[i] = 0
                     spk[i] = False
@@ -298,16 +303,21 @@ def _part(t, seed, part, lo, hi, shared, cnt, syn_ev):
                 b = prm[i, _CB]
                 has_a = a >= 0
                 has_b = b >= 0
-                va = val[a] if has_a else 0
-                vb = val[b] if has_b else 0
-                sa = spk[a] if has_a else False
-                sb = spk[b] if has_b else False
+                va = vb = 0
+                sa = sb = False
+                if has_a:  # read once (the parent is its children's only reader), then cleared for the next step
+                    va, sa = val[a], spk[a]
+                    val[a], spk[a] = 0, False
+                if has_b:
+                    vb, sb = val[b], spk[b]
+                    val[b], spk[b] = 0, False
                 nt = prm[i, _NT]
                 r = 0
                 if nt != 0:
                     r = _noise(_bits(seed, rng.STREAM_NOISE, gid[i], t, 8), prm[i, _NE], prm[i, _NO])
+                u0, v0, r0 = (0, 0, 0) if forgot else (u[i], v[i], ref[i])
                 ui, vi, ri, vl, sp, f = _general(
-                    u[i], v[i], ref[i], q, prm[i, _JOIN], has_a, has_b, va, vb, sa, sb, r, nt, prm[i, _DU],
+                    u0, v0, r0, q, prm[i, _JOIN], has_a, has_b, va, vb, sa, sb, r, nt, prm[i, _DU],
                     prm[i, _DV], prm[i, _BIAS], prm[i, _VTH], prm[i, _REF], prm[i, _VMIN], prm[i, _VMAX],
                     prm[i, _THR], prm[i, _STACK], prm[i, _ROOT],
                 )  # fmt: skip
@@ -322,7 +332,8 @@ def _part(t, seed, part, lo, hi, shared, cnt, syn_ev):
                         keep |= _bit(i)
                     continue
             else:
-                ui, vi, ri, f = _point(u[i], v[i], ref[i], q, cfg[i, C_DU], cfg[i, C_DV], cfg[i, C_BIAS],
+                u0, v0, r0 = (0, 0, 0) if forgot else (u[i], v[i], ref[i])
+                ui, vi, ri, f = _point(u0, v0, r0, q, cfg[i, C_DU], cfg[i, C_DV], cfg[i, C_BIAS],
                                        cfg[i, C_VTH], cfg[i, C_REF], cfg[i, C_VMIN], cfg[i, C_VMAX])  # fmt: skip
             u[i] = ui
             v[i] = vi
@@ -334,9 +345,10 @@ def _part(t, seed, part, lo, hi, shared, cnt, syn_ev):
                 if pk >> 6 == wi:
                     m |= _bit(pk)
                     poked |= _bit(pk)
+                    seen |= _bit(pk)
                 else:
                     pokem[pk >> 6] |= _bit(pk)
-            if lv != LIVE_NO or val[i] != 0 or spk[i]:
+            if lv != LIVE_NO or ((val[i] != 0 or spk[i]) and not lazy & _bit(i)):
                 keep |= _bit(i)
             k = cx_core[i]
             cnt[k, CNT_ACTIVE] += 1
@@ -346,7 +358,14 @@ def _part(t, seed, part, lo, hi, shared, cnt, syn_ev):
                 fired_t[i] = t
                 n_spk += 1
                 cnt[k, CNT_SPIKES] += 1
-        visit[wi] = keep
+        rest = pend & ~seen  # the lazy compartments' returns to rest, counted as the visits they replace
+        while rest != 0:
+            k = cx_core[wi * 64 + np.int64(trailing_zeros(rest))]
+            rest &= rest - _ONE
+            cnt[k, CNT_ACTIVE] += 1
+            cnt[k, CNT_INACTIVE] -= 1
+        visit[wi] = keep & ~lazy
+        pendm[wi] = keep & lazy
     return n_spk
 
 
@@ -376,7 +395,7 @@ get_num_threads()
 def step(
     t, seed, axons, n_axons, loop_src, loop_n, starts, ax_start, part_ptr, s_post, s_wact, s_delay, cfg, prm, gid,
     live, parent, core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, soma_src, out_ptr, out_slot,
-    out_axon, slot_ptr, out_buf, route_cost, visit, qmask, pokem, syn_ev, part_lo, part_cnt, part_n,
+    out_axon, slot_ptr, out_buf, route_cost, visit, qmask, pokem, lazym, pendm, syn_ev, part_lo, part_cnt, part_n,
 ):  # fmt: skip
     """One step of a batch: deliver, update in index order (children before parents), route. Returns the
     number of somas fired (local indices in spk_buf). The fired somas with synapses in this batch are left
@@ -390,6 +409,11 @@ def step(
     always come later in index order). The scan walks their set bits in index order, so the
     compartments at rest cost nothing, not even a branch; each counts as an inactive update.
 
+    A compartment that forgets everything in one step (``lazym``, CoreBatch.forgets_in_one_step) is not
+    visited to return to rest: ``pendm`` marks those whose last update, in the last step, left state, and
+    their return is only counted. Their stored state is then stale and read as zero (``lazym & ~pendm``),
+    and what they pushed is cleared by the parent once read (a child's only reader).
+
     The batch is cut into parts (``part_lo``: their first compartments, then n; CoreBatch.set_parts). One
     part runs inline; several run at once, one per thread, each counting into its own ``part_cnt`` table
     (added to ``cnt`` afterwards) and its spikes gathered in index order, so any cut gives the same step.
@@ -402,7 +426,8 @@ def step(
         cnt[k, CNT_INACTIVE] += core_ptr[k + 1] - core_ptr[k]
     n_parts = part_lo.shape[0] - 1
     shared = (starts, n_axons, loop_src, loop_n[0], part_ptr, s_post, s_wact, s_delay, cfg, prm, gid, live, parent,
-              core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cx_core, visit, qmask, pokem)  # fmt: skip
+              core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cx_core, visit, qmask, pokem, lazym,
+              pendm)  # fmt: skip
     if n_parts == 1:  # one part counts into the batch's table and leaves its spikes where they belong
         n_spk = _part(t, seed, 0, part_lo[0], part_lo[1], shared, cnt, syn_ev[0])
     else:

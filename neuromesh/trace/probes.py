@@ -178,7 +178,7 @@ class BatchRecorder:
     def _record_series(self, b, t: int) -> None:
         for pi, var, local, every in self.state_probes:
             if t % every == 0:
-                self._series[pi].append((t, getattr(b, var)[local]))
+                self._series[pi].append((t, b.state(var, local)))
         for pi, syn, every in self.weight_probes:
             if t % every == 0:
                 self._series[pi].append((t, b.weights(syn)))

@@ -1,0 +1,84 @@
+"""Compartments that forget everything in one step are not visited to return to rest (CoreBatch.lazym):
+the kernel only counts that update, and a parent clears what such a child pushed. Spikes, state and
+counters must be those of visiting them, which is what the kernel does with the predicate switched off."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from neuromesh.core import batch as batch_module
+from neuromesh.flat import flatten
+from neuromesh.inputs import SpikeSchedule
+from neuromesh.model.compartment import Compartment, Noise
+from neuromesh.model.dendrite import Join, Neuron
+from neuromesh.network import Network
+from neuromesh.runtime.local import run_local
+from tests.netgen import probe_everything, random_network
+from tests.test_engine_vs_reference import assert_matches_reference
+
+FORGETS = dict(du=4096, dv=4096)
+
+
+def _run_both(net, steps, sched, **kw):
+    lazy = run_local(net, steps, schedule=sched, **kw)
+    with pytest.MonkeyPatch.context() as mp:  # every compartment visited until it is at rest
+        mp.setattr(batch_module, "forgets_in_one_step", lambda prm: np.zeros(prm.shape[1], bool))
+        eager = run_local(net, steps, schedule=sched, **kw)
+    return lazy, eager
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10**6), batching=st.sampled_from(["core", "worker"]), threads=st.sampled_from([1, 2]))
+def test_forgetful_networks_match_reference_and_visited_counters(seed, batching, threads):
+    net, sched, steps = random_network(seed, forget=0.6)
+    probe_everything(net)
+    lazy, eager = _run_both(net, steps, sched, batching=batching, threads=threads)
+    assert_matches_reference(net, sched, steps, lazy)  # u and v of a forgotten compartment read as 0
+    np.testing.assert_array_equal(lazy.counters, eager.counters)
+
+
+def test_generated_networks_hold_forgetful_compartments():
+    """Or the equivalence above would test nothing new."""
+    prm = [flatten(random_network(seed, forget=0.6)[0]).params for seed in range(20)]
+    share = np.mean(np.concatenate([batch_module.forgets_in_one_step(p) for p in prm]))
+    assert 0.3 < share < 0.9
+
+
+def test_which_compartments_forget_in_one_step():
+    net = Network(seed=0)
+    cases = {
+        "forgets": Compartment(vth=5, **FORGETS),
+        "keeps_u": Compartment(du=4095, dv=4096),
+        "keeps_v": Compartment(du=4096, dv=0),
+        "biased": Compartment(bias=1, **FORGETS),
+        "noisy": Compartment(noise=Noise(target="v", exp=4), **FORGETS),
+        "refractory": Compartment(refract=2, **FORGETS),
+    }
+    for name, cx in cases.items():
+        net.group(name, 1, cx)
+    flat = flatten(net)
+    got = batch_module.forgets_in_one_step(flat.params)
+    assert [name for name in cases if got[net.groups[name].gids()[0]]] == ["forgets"]
+
+
+def test_a_forgetful_tree_counts_by_hand():
+    """Two forgetful leaves under a forgetful ADD soma that never fires. Step 1: leaf a is fed and pushes its
+    u, the soma takes it (2 active updates). Step 2: both return to rest, unvisited, and are counted (2).
+    Step 3: leaf a is fed again: the soma must see only this step's push, not step 1's. Step 4: rest (2)."""
+    net = Network(seed=0)
+    net.input("in", 1)
+    leaf = Compartment(**FORGETS)
+    neuron = Neuron({"soma": Compartment(vth=1000, **FORGETS), "a": leaf, "b": leaf}, {"soma": Join("ADD", "a", "b")})
+    net.group("n", 1, neuron)
+    net.connect("in", ("n", "a"), w=10)
+    net.probe("n", "u", compartment="soma")
+    net.probe("n", "u", compartment="a")
+    sched = SpikeSchedule()
+    sched.add(net, "in", [1, 3], [0, 0])
+    r = run_local(net, 5, schedule=sched)
+    a = r["n.a:u"].values[:, 0]
+    assert a.tolist() == [640, 0, 640, 0, 0]  # w 10 << 6: stored stale, read as 0 when not updated
+    assert r["n.soma:u"].values[:, 0].tolist() == a.tolist()  # pushed once per input, never twice
+    spikes, syn, active, inactive = r.counters[0, :4]
+    assert (spikes, syn, active, inactive) == (0, 2, 8, 5 * 3 - 8)
