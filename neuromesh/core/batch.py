@@ -209,6 +209,8 @@ class CoreBatch:
         # counts that update (``pendm``: those whose last update was the last step's and left state)
         self.lazym = _bitmap(np.nonzero(forgets_in_one_step(prm))[0], words)
         self.pendm = np.zeros(words, np.uint64)
+        ends = self.cx_core[np.minimum(64 * np.arange(words) + 63, n - 1)]
+        self.wcore = np.where(self.cx_core[64 * np.arange(words)] == ends, ends, -1).astype(np.int32)  # -1: cores
         self.val = np.zeros(n, np.int64)
         self.spk = np.zeros(n, np.bool_)
         self.spk_buf = np.zeros(n, np.int64)
@@ -268,8 +270,8 @@ class CoreBatch:
             self.s_delay, self.cfg, self.prm, self.gids, self.live, self.parent, self.core_ptr, self.u, self.v,
             self.ref, self.Q, self.val, self.spk, self.spk_buf, self.fired_t, self.counters, self.cx_core,
             self.soma_src, self.out_ptr, self.out_slot, self.out_axon, self.slot_ptr, self.out_buf, self.route_cost,
-            self.visit, self.qmask, self.pokem, self.lazym, self.pendm, self._syn_ev, self.part_lo, self._part_cnt,
-            self._part_n,
+            self.visit, self.qmask, self.pokem, self.lazym, self.pendm, self.wcore, self._syn_ev, self.part_lo,
+            self._part_cnt, self._part_n,
         )  # fmt: skip
 
     # ------------------------------------------------------------------ blocks of steps

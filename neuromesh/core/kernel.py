@@ -71,6 +71,19 @@ def _bit(i):
     return _ONE << np.uint64(i & 63)
 
 
+_M1, _M2, _M4, _H01 = (np.uint64(m) for m in (0x5555555555555555, 0x3333333333333333, 0x0F0F0F0F0F0F0F0F,
+                                                0x0101010101010101))  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _popcount(x):
+    """Set bits of a uint64 word (SWAR)."""
+    x -= (x >> np.uint64(1)) & _M1
+    x = (x & _M2) + ((x >> np.uint64(2)) & _M2)
+    x = (x + (x >> np.uint64(4))) & _M4
+    return np.int64((x * _H01) >> np.uint64(56))
+
+
 # A batch stores its synapses grouped by presynaptic source (a soma of the batch, an input neuron, a soma
 # elsewhere), each source's synapses sorted by target. So the synapses one spike reaches in this batch are
 # one contiguous range (``part_ptr[c, 0]`` .. ``part_ptr[c, -1]``), and a core's input axon (source, core)
@@ -232,7 +245,7 @@ def _part(t, seed, part, lo, hi, shared, cnt, syn_ev):
     the arrays all parts use (step's, one tuple: with 30 arguments or more CPython passes them as *args,
     which numba cannot inline)."""
     (starts, n_axons, srcs, n_srcs, part_ptr, s_post, s_wact, s_delay, cfg, prm, gid, live, parent, core_ptr, u, v,
-     ref, Q, val, spk, spk_buf, fired_t, cx_core, visit, qmask, pokem, lazym, pendm) = shared  # fmt: skip
+     ref, Q, val, spk, spk_buf, fired_t, cx_core, visit, qmask, pokem, lazym, pendm, wcore) = shared  # fmt: skip
     _deliver(t, lo, hi, part, starts, n_axons, srcs, n_srcs, part_ptr, s_post, s_wact, s_delay, Q, qmask, cx_core,
              core_ptr, syn_ev)  # fmt: skip
     for k in range(syn_ev.shape[0]):
@@ -253,6 +266,7 @@ def _part(t, seed, part, lo, hi, shared, cnt, syn_ev):
         qm[wi] = 0
         pokem[wi] = 0
         keep = np.uint64(0)
+        act = np.uint64(0)  # the active updates, counted per word
         while m != 0:
             i = wi * 64 + np.int64(trailing_zeros(m))
             m &= m - _ONE
@@ -350,20 +364,24 @@ def _part(t, seed, part, lo, hi, shared, cnt, syn_ev):
                     pokem[pk >> 6] |= _bit(pk)
             if lv != LIVE_NO or ((val[i] != 0 or spk[i]) and not lazy & _bit(i)):
                 keep |= _bit(i)
-            k = cx_core[i]
-            cnt[k, CNT_ACTIVE] += 1
-            cnt[k, CNT_INACTIVE] -= 1
+            act |= _bit(i)
             if f == 1:
                 spk_buf[lo + n_spk] = i
                 fired_t[i] = t
                 n_spk += 1
-                cnt[k, CNT_SPIKES] += 1
-        rest = pend & ~seen  # the lazy compartments' returns to rest, counted as the visits they replace
-        while rest != 0:
-            k = cx_core[wi * 64 + np.int64(trailing_zeros(rest))]
-            rest &= rest - _ONE
-            cnt[k, CNT_ACTIVE] += 1
-            cnt[k, CNT_INACTIVE] -= 1
+                cnt[cx_core[i], CNT_SPIKES] += 1
+        act |= pend & ~seen  # and the forgetful ones' returns to rest, counted as the visits they replace
+        k = wcore[wi]
+        if k >= 0:  # the word lies in one core
+            n_act = _popcount(act)
+            cnt[k, CNT_ACTIVE] += n_act
+            cnt[k, CNT_INACTIVE] -= n_act
+        else:
+            while act != 0:
+                k = cx_core[wi * 64 + np.int64(trailing_zeros(act))]
+                act &= act - _ONE
+                cnt[k, CNT_ACTIVE] += 1
+                cnt[k, CNT_INACTIVE] -= 1
         visit[wi] = keep & ~lazy
         pendm[wi] = keep & lazy
     return n_spk
@@ -395,7 +413,8 @@ get_num_threads()
 def step(
     t, seed, axons, n_axons, loop_src, loop_n, starts, ax_start, part_ptr, s_post, s_wact, s_delay, cfg, prm, gid,
     live, parent, core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, soma_src, out_ptr, out_slot,
-    out_axon, slot_ptr, out_buf, route_cost, visit, qmask, pokem, lazym, pendm, syn_ev, part_lo, part_cnt, part_n,
+    out_axon, slot_ptr, out_buf, route_cost, visit, qmask, pokem, lazym, pendm, wcore, syn_ev, part_lo, part_cnt,
+    part_n,
 ):  # fmt: skip
     """One step of a batch: deliver, update in index order (children before parents), route. Returns the
     number of somas fired (local indices in spk_buf). The fired somas with synapses in this batch are left
@@ -426,8 +445,8 @@ def step(
         cnt[k, CNT_INACTIVE] += core_ptr[k + 1] - core_ptr[k]
     n_parts = part_lo.shape[0] - 1
     shared = (starts, n_axons, loop_src, loop_n[0], part_ptr, s_post, s_wact, s_delay, cfg, prm, gid, live, parent,
-              core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cx_core, visit, qmask, pokem, lazym,
-              pendm)  # fmt: skip
+              core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cx_core, visit, qmask, pokem, lazym, pendm,
+              wcore)  # fmt: skip
     if n_parts == 1:  # one part counts into the batch's table and leaves its spikes where they belong
         n_spk = _part(t, seed, 0, part_lo[0], part_lo[1], shared, cnt, syn_ev[0])
     else:
