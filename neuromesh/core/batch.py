@@ -47,9 +47,10 @@ _I1, _I2, _I3 = (1, np.int64), (2, np.int64), (3, np.int64)
 # run_block is compiled for one set of types)
 _NO_LEARNING = (
     _zeros(_I1, _I1, _I1, _I2, _I1, _I1, _I1, _I1, _I1, _I2, _I1, _I1, _I1, _I1, _I1, _I2, _I2, _I2, _I1,
-           (1, np.bool_), _I3, _I3),
+           (1, np.bool_), _I3, _I3, (1, np.bool_), (1, np.bool_)),
     _zeros(_I1, _I1, _I1, _I1, _I1, (1, np.int16), (1, np.int32), (1, np.uint8), (1, np.int16), _I1, _I1, _I1, _I1,
-           _I3, _I3, _I1, _I1, _I1, (1, np.bool_), _I2, _I2, _I2, _I2, _I1, (1, np.int32)),
+           _I3, _I3, _I1, _I1, _I1, (1, np.bool_), _I2, _I2, _I2, _I2, _I2, (1, np.bool_), (1, np.bool_),
+           (1, np.bool_)),
     _EMPTY,
     np.zeros(0, np.bool_),
 )  # fmt: skip
@@ -435,6 +436,12 @@ class _LearningState:
         self.imp = np.stack([s.trace_impulse for s in specs])
         self.frac = np.stack([s.trace_frac for s in specs])
         self.stoch = np.array([s.stochastic for s in specs], np.bool_)
+        takes = (self.imp > 0) | (self.frac > 0)  # a trace kind that never takes an impulse stays 0
+        self.x_live, self.y_live = takes[:, :2].any(1), takes[:, 2:].any(1)
+        # each spec's plastic synapses per core of the batch (all are counted each epoch), and scratch
+        self.n_plastic = np.zeros((len(specs), len(b.cores)), np.int64)
+        np.add.at(self.n_plastic, (sp, b.cx_core[b.s_post[j] & K.POST]), 1)
+        self.by_u = np.zeros(len(specs), np.bool_)
         tables, self.rule_ptr = [], np.zeros((len(specs), 4), np.int64)
         row = 0
         for i, s in enumerate(specs):
@@ -445,6 +452,9 @@ class _LearningState:
                     row += len(s.rules[tgt])
             self.rule_ptr[i, 3] = row
         self.rules = np.concatenate(tables) if tables else np.zeros((0, 16), np.int64)
+        deps = [self.rules[self.rule_ptr[i, 0] : self.rule_ptr[i, 3], 0] for i in range(len(specs))]
+        self.on_x0 = np.array([(d == 1).any() for d in deps], np.bool_)  # some term depends on x0 / y0
+        self.on_y0 = np.array([(d == 2).any() for d in deps], np.bool_)
         self.wq = np.zeros((len(specs), 6), np.int64)
         for i, s in enumerate(specs):
             c = flat.connections[s.conn]
@@ -458,14 +468,15 @@ class _LearningState:
         b = self.b
         return (self.srcx_ptr, self.srcx, b.fired_t, self.xs, self.x0, self.tx, self.x_last, self.x_spec, self.x_gid,
                 self.ys, self.y0, self.ty, self.y_spec, self.y_gid, self.y_root, self.decay, self.imp, self.frac,
-                self.epoch, self.stoch, self.xhist, self.yhist)  # fmt: skip
+                self.epoch, self.stoch, self.xhist, self.yhist, self.x_live, self.y_live)  # fmt: skip
 
     @property
     def le_args(self) -> tuple:
         b = self.b
         return (self.ls_syn, self.ls_x, self.ls_y, self.ls_spec, self.ls_gid, b.s_w, b.s_wact, b.s_delay, b.s_tag,
                 self.x0, self.tx, self.y0, self.ty, self.xhist, self.yhist, self.x_spec, self.y_spec, self.epoch,
-                self.stoch, self.rule_ptr, self.rules, self.wq, b.counters, b.cx_core, b.s_post)  # fmt: skip
+                self.stoch, self.rule_ptr, self.rules, self.wq, b.counters, self.n_plastic, self.on_x0, self.on_y0,
+                self.by_u)  # fmt: skip
 
 
 def forgets_in_one_step(prm: np.ndarray) -> np.ndarray:

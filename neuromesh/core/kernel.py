@@ -570,18 +570,23 @@ def learn_traces(
     stoch,
     xhist,
     yhist,
+    x_live,
+    y_live,
 ):
     """Per-step trace bookkeeping: decay, pre impulses for the sources (``srcs``, batch source ids) delivered
     at t, post impulses for the somas that fired at t, and the within-epoch history the rules sample
-    (decay, then impulse)."""
+    (decay, then impulse). ``x_live[spec]`` / ``y_live[spec]``: whether any of its pre / post traces takes
+    impulses; those of a spec without stay 0 (as their history does) and are not touched."""
     for s in range(xs.shape[0]):
         sp = x_spec[s]
-        for k in range(2):
-            xs[s, k] = _decay_trace(xs[s, k], decay[sp, k], stoch[sp], seed, k, x_gid[s], t)
+        if x_live[sp]:
+            for k in range(2):
+                xs[s, k] = _decay_trace(xs[s, k], decay[sp, k], stoch[sp], seed, k, x_gid[s], t)
     for s in range(ys.shape[0]):
         sp = y_spec[s]
-        for k in range(3):
-            ys[s, k] = _decay_trace(ys[s, k], decay[sp, 2 + k], stoch[sp], seed, 2 + k, y_gid[s], t)
+        if y_live[sp]:
+            for k in range(3):
+                ys[s, k] = _decay_trace(ys[s, k], decay[sp, 2 + k], stoch[sp], seed, 2 + k, y_gid[s], t)
     for i in range(srcs.shape[0]):
         c = srcs[i]
         for e in range(srcx_ptr[c], srcx_ptr[c + 1]):
@@ -590,25 +595,30 @@ def learn_traces(
                 continue
             x_last[s] = t
             sp = x_spec[s]
-            for k in range(2):
-                xs[s, k] = _impulse(xs[s, k], imp[sp, k], frac[sp, k], stoch[sp], seed, k, x_gid[s], t)
+            if x_live[sp]:
+                for k in range(2):
+                    xs[s, k] = _impulse(xs[s, k], imp[sp, k], frac[sp, k], stoch[sp], seed, k, x_gid[s], t)
             x0[s] = 1
             tx[s] = (t - 1) % epoch[sp] + 1
     for s in range(ys.shape[0]):
         if fired_t[y_root[s]] == t:
             sp = y_spec[s]
-            for k in range(3):
-                ys[s, k] = _impulse(ys[s, k], imp[sp, 2 + k], frac[sp, 2 + k], stoch[sp], seed, 2 + k, y_gid[s], t)
+            if y_live[sp]:
+                for k in range(3):
+                    ys[s, k] = _impulse(ys[s, k], imp[sp, 2 + k], frac[sp, 2 + k], stoch[sp], seed, 2 + k, y_gid[s],
+                                        t)  # fmt: skip
             y0[s] = 1
             ty[s] = (t - 1) % epoch[sp] + 1
     for s in range(xs.shape[0]):
-        k = (t - 1) % epoch[x_spec[s]]
-        xhist[k, s, 0] = xs[s, 0]
-        xhist[k, s, 1] = xs[s, 1]
+        if x_live[x_spec[s]]:
+            k = (t - 1) % epoch[x_spec[s]]
+            xhist[k, s, 0] = xs[s, 0]
+            xhist[k, s, 1] = xs[s, 1]
     for s in range(ys.shape[0]):
-        k = (t - 1) % epoch[y_spec[s]]
-        for j in range(3):
-            yhist[k, s, j] = ys[s, j]
+        if y_live[y_spec[s]]:
+            k = (t - 1) % epoch[y_spec[s]]
+            for j in range(3):
+                yhist[k, s, j] = ys[s, j]
 
 
 @njit(cache=True, inline="always")
@@ -694,14 +704,14 @@ def _requantize(acc, log2_step, lo, hi, stochastic, seed, stream, sgid, t):
 
 
 @njit(cache=True, inline="always")
-def _quiet(table, r0, r1, ep, x0v, y0v):
-    """No row r0..r1 of a spec's rules applies at this epoch: each depends on x0, y0 or u_k, and that is 0.
-    Then every target's sum is its old value and the update can only requantize it (``_settled``)."""
+def _u_due(table, r0, r1, ep):
+    """Some row r0..r1 of a spec's rules depends on a u_k that is 1 at this epoch (so it reaches every synapse).
+    Without one, and without an x0 or y0 it depends on, a synapse's every target sum is its old value and the
+    update can only requantize it (``_settled``)."""
     for r in range(r0, r1):
-        dep = table[r, 0]
-        if (x0v if dep == 1 else (y0v if dep == 2 else _uk(ep, table[r, 1]))) != 0:
-            return False
-    return True
+        if table[r, 0] != 1 and table[r, 0] != 2 and _uk(ep, table[r, 1]) != 0:
+            return True
+    return False
 
 
 @njit(cache=True, inline="always")
@@ -739,16 +749,26 @@ def learn_epoch(
     rules,
     wq,
     cnt,
-    cx_core,
-    s_post,
+    n_plastic,
+    on_x0,
+    on_y0,
+    by_u,
 ):
     """Apply the rules of every spec with ``due[spec]`` to its synapses, then reset the epoch's x0/y0.
 
     rule_ptr[spec, target] .. rule_ptr[spec, target + 1] slices ``rules`` (targets 0 = w, 1 = d, 2 = t);
     wq[spec] = (log2 precision, lo, hi, num_weight_bits, weight_exp, sign_mode) of its weights. All three
-    targets read the values from before this epoch's update. A synapse that no rule term reaches this epoch
-    (``_quiet``: the common case when the epoch is one step) keeps its values, and is counted all the same.
+    targets read the values from before this epoch's update. Every synapse of a due spec counts as one
+    update on its target's core (``n_plastic[spec, core]`` of them). A synapse that no rule term reaches
+    this epoch keeps its values: none of its spec's terms depends on u_k due now (``by_u``, scratch), on
+    an x0 it has (``on_x0[spec]``: some term does) or on a y0 it has. That is the common case when the
+    epoch is one step.
     """
+    for sp in range(due.shape[0]):
+        if due[sp]:
+            by_u[sp] = _u_due(rules, rule_ptr[sp, 0], rule_ptr[sp, 3], t // epoch[sp])
+            for k in range(cnt.shape[0]):
+                cnt[k, CNT_LEARN] += n_plastic[sp, k]
     for j in range(ls_syn.shape[0]):
         sp = ls_spec[j]
         if not due[sp]:
@@ -756,11 +776,10 @@ def learn_epoch(
         s = ls_syn[j]
         xsl = ls_x[j]
         ysl = ls_y[j]
-        cnt[cx_core[s_post[s] & POST], CNT_LEARN] += 1
         w0 = np.int64(s_w[s])
         te = epoch[sp]
         ep = t // te
-        if _quiet(rules, rule_ptr[sp, 0], rule_ptr[sp, 3], ep, x0[xsl], y0[ysl]) and (
+        if not (by_u[sp] or (on_x0[sp] and x0[xsl] != 0) or (on_y0[sp] and y0[ysl] != 0)) and (
             rule_ptr[sp, 0] == rule_ptr[sp, 1] or _settled(w0, wq[sp, 0], wq[sp, 1], wq[sp, 2])
         ):
             continue
