@@ -82,3 +82,22 @@ def test_a_forgetful_tree_counts_by_hand():
     assert r["n.soma:u"].values[:, 0].tolist() == a.tolist()  # pushed once per input, never twice
     spikes, syn, active, inactive = r.counters[0, :4]
     assert (spikes, syn, active, inactive) == (0, 2, 8, 5 * 3 - 8)
+
+
+def test_inputs_that_cancel_count_only_a_return_to_rest():
+    """A forgetful leaf whose inputs sum to 0: an active update only if it held state from the last step.
+    Step 1: a is fed (+10) and pushes, the soma takes it (2). Step 2: +10 and -10 reach a: a and the soma
+    return to rest (2). Step 4: +10 and -10 again, nothing held: an identity update, inactive."""
+    net = Network(seed=0)
+    net.input("in", 2)
+    leaf = Compartment(**FORGETS)
+    neuron = Neuron({"soma": Compartment(vth=1000, **FORGETS), "a": leaf, "b": leaf}, {"soma": Join("ADD", "a", "b")})
+    net.group("n", 1, neuron)
+    net.connect("in", ("n", "a"), w=np.array([[10], [-10]]), sign_mode="mixed")
+    net.probe("n", "u", compartment="a")
+    sched = SpikeSchedule()
+    sched.add(net, "in", [1, 2, 2, 4, 4], [0, 0, 1, 0, 1])
+    r = run_local(net, 5, schedule=sched)
+    assert r["n.a:u"].values[:, 0].tolist() == [640, 0, 0, 0, 0]
+    spikes, syn, active, inactive = r.counters[0, :4]
+    assert (spikes, syn, active, inactive) == (0, 5, 4, 5 * 3 - 4)

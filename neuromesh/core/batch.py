@@ -208,7 +208,9 @@ class CoreBatch:
         self.visit = _bitmap(np.nonzero(self.live == K.LIVE_ALWAYS)[0], words)
         # the kernel does not visit a compartment that forgets in one step to return it to rest, it only
         # counts that update (``pendm``: those whose last update was the last step's and left state)
-        self.lazym = _bitmap(np.nonzero(forgets_in_one_step(prm))[0], words)
+        forgets = forgets_in_one_step(prm)
+        self.lazym = np.stack([_bitmap(np.nonzero(forgets)[0], words),  # and those that are leaves
+                               _bitmap(np.nonzero(forgets & (path >= K.C_LEAF_U))[0], words)], 1)  # fmt: skip
         self.pendm = np.zeros(words, np.uint64)
         ends = self.cx_core[np.minimum(64 * np.arange(words) + 63, n - 1)]
         self.wcore = np.where(self.cx_core[64 * np.arange(words)] == ends, ends, -1).astype(np.int32)  # -1: cores
@@ -370,7 +372,7 @@ class CoreBatch:
     def state(self, var: str, local: np.ndarray) -> np.ndarray:
         """``var`` ("u" or "v") of the compartments ``local`` after the last step. A compartment that forgets
         in one step (``lazym``) and was not updated in the last step keeps a stale value, which is read as 0."""
-        stale = np.unpackbits((self.lazym & ~self.pendm).astype("<u8").view(np.uint8), bitorder="little")
+        stale = np.unpackbits((self.lazym[:, 0] & ~self.pendm).astype("<u8").view(np.uint8), bitorder="little")
         return np.where(stale[local] == 1, 0, getattr(self, var)[local])
 
     @property

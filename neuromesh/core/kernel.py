@@ -258,15 +258,48 @@ def _part(t, seed, part, lo, hi, shared, cnt, syn_ev):
     for wi in range(lo >> 6, (hi + 63) >> 6):
         poked = pokem[wi]  # this word's pokes: from earlier words, then from its own children below
         fed = qm[wi]  # who has input: a non-zero slot always has its bit (set by its first event)
-        lazy = lazym[wi]
+        lazy = lazym[wi, 0]
         pend = pendm[wi]
         stale = lazy & ~pend  # forgetful ones not updated in the last step: their stored state reads as 0
-        m = visit[wi] | fed | poked
-        seen = m
+        fl = fed & lazym[wi, 1]  # forgetful leaves with input (their only visits), first: they need no order
+        m = (visit[wi] | fed | poked) & ~fl
+        seen = m | fl
         qm[wi] = 0
         pokem[wi] = 0
         keep = np.uint64(0)
         act = np.uint64(0)  # the active updates, counted per word
+        while fl != 0:  # the leaf path below where u and v decay fully, bias is 0 and ref stays 0
+            i = wi * 64 + np.int64(trailing_zeros(fl))
+            fl &= fl - _ONE
+            q = _wrap(qrow[i], fx.Q_BITS)
+            qrow[i] = 0
+            if q == 0:  # inputs that cancel: a return to rest if it held state
+                if pend & _bit(i):
+                    act |= _bit(i)
+                continue
+            vi = min(max(q, cfg[i, C_VMIN]), cfg[i, C_VMAX])
+            theta = vi > cfg[i, C_VTH]
+            g = cfg[i, C_GENERAL]
+            if g == C_LEAF_PASS:
+                vl = vi if theta else 0
+            else:
+                vl = vi if g == C_LEAF_V else q
+                if theta:
+                    vi = 0
+            u[i] = q
+            v[i] = vi
+            val[i] = vl
+            spk[i] = theta
+            act |= _bit(i)
+            keep |= _bit(i)  # u = q holds state: its return to rest is counted next step
+            if vl != 0 or theta:
+                pk = parent[i]
+                if pk >> 6 == wi:
+                    m |= _bit(pk)
+                    poked |= _bit(pk)
+                    seen |= _bit(pk)
+                else:
+                    pokem[pk >> 6] |= _bit(pk)
         while m != 0:
             i = wi * 64 + np.int64(trailing_zeros(m))
             m &= m - _ONE
