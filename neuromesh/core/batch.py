@@ -141,8 +141,16 @@ class CoreBatch:
         self.ax_start[ax[first]] = np.nonzero(first)[0]
         if (self.ax_start < 0).any():  # the mapper makes an axon only for a (source, core) with synapses
             raise AssertionError("batch: an input axon without synapses")
-        # the batch source id of each input axon, which the learning traces need
-        self._ax_src = src[first][np.argsort(ax[first])] if flat.learning else _EMPTY
+        # the batch source id of each input axon (the learning traces need it), and the per-core event counts
+        # of a delivered axon: (its core, its synapses), also grouped by source (kernel.count_events)
+        ax_src = src[first][np.argsort(ax[first])]
+        self._ax_src = ax_src if flat.learning else _EMPTY
+        ax_len = np.bincount(ax, minlength=len(self.ax_start))
+        self._ax_cnt = np.stack([np.repeat(np.arange(len(cores)), n_ax), ax_len], 1).astype(np.int32)
+        by_src = np.argsort(ax_src, kind="stable")
+        self._src_cnt = self._ax_cnt[by_src]
+        self._src_ax_ptr = np.zeros(len(sources) + 1, np.int64)
+        np.cumsum(np.bincount(ax_src, minlength=len(sources)), out=self._src_ax_ptr[1:])
         # compact per-synapse storage (9-15 bytes): target (LAST_OF_AXON in its sign bit), actual weight,
         # delay, the mantissa only where learning or weight probes read it, the tag only where a rule learns one
         self.s_post = post.astype(np.int32) | np.where(last, K.LAST_OF_AXON, np.int32(0))
@@ -263,7 +271,6 @@ class CoreBatch:
             self.part_ptr[:, j] = first + np.bincount(owner[post < part_lo[j]], minlength=n_src)
         self._part_cnt = np.zeros((self.n_parts, len(self.cores), K.N_COUNTERS), np.int64)
         self._part_n = np.zeros(self.n_parts, np.int64)
-        self._syn_ev = np.zeros((self.n_parts, len(self.cores)), np.int64)
         self._pack()
 
     def _pack(self) -> None:
@@ -273,8 +280,8 @@ class CoreBatch:
             self.s_delay, self.cfg, self.prm, self.gids, self.live, self.parent, self.core_ptr, self.u, self.v,
             self.ref, self.Q, self.val, self.spk, self.spk_buf, self.fired_t, self.counters, self.cx_core,
             self.soma_src, self.out_ptr, self.out_slot, self.out_axon, self.slot_ptr, self.out_buf, self.route_cost,
-            self.visit, self.qmask, self.pokem, self.lazym, self.pendm, self.wcore, self._syn_ev, self.part_lo,
-            self._part_cnt, self._part_n,
+            self.visit, self.qmask, self.pokem, self.lazym, self.pendm, self.wcore, self._ax_cnt, self._src_ax_ptr,
+            self._src_cnt, self.part_lo, self._part_cnt, self._part_n,
         )  # fmt: skip
 
     # ------------------------------------------------------------------ blocks of steps

@@ -95,15 +95,14 @@ POST = np.int32(2**31 - 1)
 
 @njit(cache=True, inline="always")
 def _deliver(t, lo, hi, part, starts, n_axons, srcs, n_srcs, part_ptr, s_post, s_wact, s_delay, Q, qmask, cx_core,
-             core_ptr, syn_ev):  # fmt: skip
+             core_ptr):  # fmt: skip
     """Add the events of step t-1 whose targets are in [lo, hi) (the batch's part ``part``) into the delay
     ring and mark their targets in the slot's bitmap: input axons (their first synapses in ``starts``, from
     packets of other actors) and ``srcs`` (sources whose every synapse here is reached: the batch's own
     somas, a fused input source; ``part_ptr[c, part]`` .. ``part_ptr[c, part + 1]`` are the synapses of
     source c in this part). Delivery is order-free (integer sums, and a slot's first event marks it whatever
     the order). One loop serves both kinds: a per-event helper taking the arrays cost 5x (reference counts
-    on every call). Events are counted per core in ``syn_ev`` first: one short row stays in L1, the counter
-    table's column would not (measured on B2: 26 -> 15 ms for 2.4M events)."""
+    on every call). The events are counted per axon, not here (``count_events``)."""
     ring = Q.shape[0] - 1  # the ring's length is a power of two
     for i in range(n_axons + n_srcs):
         whole = i >= n_axons  # a source's part, or an axon up to LAST_OF_AXON (one core's targets, ascending)
@@ -127,9 +126,23 @@ def _deliver(t, lo, hi, part, starts, n_axons, srcs, n_srcs, part_ptr, s_post, s
                 Q[slot, p] = q + s_wact[s - 1]
                 if q == 0:  # the first event since the slot was cleared (any non-zero sum passed through here)
                     qmask[slot, p >> 6] |= _bit(p)
-                syn_ev[cx_core[p]] += 1
             if x < 0 and not whole:
                 break
+
+
+@njit(cache=True, inline="always")
+def count_events(axons, n_axons, srcs, n_srcs, ax_cnt, src_ax_ptr, src_cnt, cnt):
+    """The synaptic events a step delivers, per target core: every synapse of each delivered axon (batch
+    axon ids ``axons``: ``ax_cnt[a]`` = (its core, its synapses)) and of each source delivered whole (batch
+    source ids ``srcs``: its axons' (core, synapses) are ``src_cnt[src_ax_ptr[c]:src_ax_ptr[c + 1]]``). One
+    add per axon: counting each event as it was delivered made a chain of read-modify-writes."""
+    for i in range(n_axons):
+        a = axons[i]
+        cnt[ax_cnt[a, 0], CNT_SYN_EVENTS] += ax_cnt[a, 1]
+    for j in range(n_srcs):
+        c = srcs[j]
+        for e in range(src_ax_ptr[c], src_ax_ptr[c + 1]):
+            cnt[src_cnt[e, 0], CNT_SYN_EVENTS] += src_cnt[e, 1]
 
 
 SORT_MIN = 1 << 16  # input axons per step from which they are sorted before delivery
@@ -238,19 +251,16 @@ LIVE_NO, LIVE_YES, LIVE_ALWAYS = 0, 1, 2
 
 
 @njit(cache=True, inline="always")
-def _part(t, seed, part, lo, hi, shared, cnt, syn_ev):
+def _part(t, seed, part, lo, hi, shared, cnt):
     """Deliver and update the compartments [lo, hi) of a batch, a whole number of bitmap words that no
     dendritic tree crosses, so parts touch disjoint words and can run at once. Their fired somas go to
-    spk_buf[lo:] (returns how many); ``cnt`` and ``syn_ev`` are the part's own counter rows. ``shared``:
+    spk_buf[lo:] (returns how many); ``cnt`` is the part's own counter table. ``shared``:
     the arrays all parts use (step's, one tuple: with 30 arguments or more CPython passes them as *args,
     which numba cannot inline)."""
     (starts, n_axons, srcs, n_srcs, part_ptr, s_post, s_wact, s_delay, cfg, prm, gid, live, parent, core_ptr, u, v,
      ref, Q, val, spk, spk_buf, fired_t, cx_core, visit, qmask, pokem, lazym, pendm, wcore) = shared  # fmt: skip
     _deliver(t, lo, hi, part, starts, n_axons, srcs, n_srcs, part_ptr, s_post, s_wact, s_delay, Q, qmask, cx_core,
-             core_ptr, syn_ev)  # fmt: skip
-    for k in range(syn_ev.shape[0]):
-        cnt[k, CNT_SYN_EVENTS] += syn_ev[k]
-        syn_ev[k] = 0
+             core_ptr)  # fmt: skip
     sl = t & (Q.shape[0] - 1)
     qrow = Q[sl]
     qm = qmask[sl]
@@ -421,17 +431,17 @@ def _part(t, seed, part, lo, hi, shared, cnt, syn_ev):
 
 
 @njit(cache=True)
-def _part_call(t, seed, part, lo, hi, shared, cnt, syn_ev):
+def _part_call(t, seed, part, lo, hi, shared, cnt):
     """_part, not inlined: numba cannot inline into a prange body. step inlines it where one part runs
     alone (a call passing ~30 arrays would cost B3, ~2 us a step, a third of its speed)."""
-    return _part(t, seed, part, lo, hi, shared, cnt, syn_ev)
+    return _part(t, seed, part, lo, hi, shared, cnt)
 
 
 @njit(cache=True, parallel=True)
-def _parts(t, seed, part_lo, shared, part_cnt, syn_ev, part_n):
+def _parts(t, seed, part_lo, shared, part_cnt, part_n):
     """The parts of a step at once, one per thread (numba's pool)."""
     for j in prange(part_lo.shape[0] - 1):
-        part_n[j] = _part_call(t, seed, j, part_lo[j], part_lo[j + 1], shared, part_cnt[j], syn_ev[j])
+        part_n[j] = _part_call(t, seed, j, part_lo[j], part_lo[j + 1], shared, part_cnt[j])
 
 
 # numba's thread pool is started here, at import, not by the first call of _parts. A process that loads
@@ -446,8 +456,8 @@ get_num_threads()
 def step(
     t, seed, axons, n_axons, loop_src, loop_n, starts, ax_start, part_ptr, s_post, s_wact, s_delay, cfg, prm, gid,
     live, parent, core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, soma_src, out_ptr, out_slot,
-    out_axon, slot_ptr, out_buf, route_cost, visit, qmask, pokem, lazym, pendm, wcore, syn_ev, part_lo, part_cnt,
-    part_n,
+    out_axon, slot_ptr, out_buf, route_cost, visit, qmask, pokem, lazym, pendm, wcore, ax_cnt, src_ax_ptr, src_cnt,
+    part_lo, part_cnt, part_n,
 ):  # fmt: skip
     """One step of a batch: deliver, update in index order (children before parents), route. Returns the
     number of somas fired (local indices in spk_buf). The fired somas with synapses in this batch are left
@@ -476,14 +486,15 @@ def step(
         sort_keys(starts, n_axons, s_post.shape[0])
     for k in range(core_ptr.shape[0] - 1):
         cnt[k, CNT_INACTIVE] += core_ptr[k + 1] - core_ptr[k]
+    count_events(axons, n_axons, loop_src, loop_n[0], ax_cnt, src_ax_ptr, src_cnt, cnt)
     n_parts = part_lo.shape[0] - 1
     shared = (starts, n_axons, loop_src, loop_n[0], part_ptr, s_post, s_wact, s_delay, cfg, prm, gid, live, parent,
               core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cx_core, visit, qmask, pokem, lazym, pendm,
               wcore)  # fmt: skip
     if n_parts == 1:  # one part counts into the batch's table and leaves its spikes where they belong
-        n_spk = _part(t, seed, 0, part_lo[0], part_lo[1], shared, cnt, syn_ev[0])
+        n_spk = _part(t, seed, 0, part_lo[0], part_lo[1], shared, cnt)
     else:
-        _parts(t, seed, part_lo, shared, part_cnt, syn_ev, part_n)
+        _parts(t, seed, part_lo, shared, part_cnt, part_n)
         n_spk = 0
         for j in range(n_parts):  # in index order, as one part would have left them
             base = part_lo[j]
