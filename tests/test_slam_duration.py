@@ -25,11 +25,12 @@ def test_too_short_or_not_finite_is_refused(bad):
 
 def test_the_memory_bound_uses_the_measured_growth(monkeypatch):
     monkeypatch.setattr(slam_run, "physical_memory", lambda: 1e9)
-    longest = (1e9 - MEMORY_BASE_B) / MEMORY_PER_S_B  # ~219 s on a 1 GB machine
+    longest = (1e9 - MEMORY_BASE_B) / MEMORY_PER_S_B  # ~330 s on a 1 GB machine
+    assert 300 < longest < 400
     check_duration(longest - 1)
-    msg = r"duration 221 s: .* about 1\.0 GB .* has 1\.0 GB; split it into runs under 219 s"
+    msg = rf"duration {longest + 2:.0f} s: .* about 1\.0 GB .* has 1\.0 GB; split it into runs under {longest:.0f} s"
     with pytest.raises(ValueError, match=msg):
-        check_duration(221)
+        check_duration(round(longest + 2))
     monkeypatch.setattr(slam_run, "physical_memory", lambda: None)  # an OS that does not say: no bound
     check_duration(1e12)
 

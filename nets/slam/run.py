@@ -29,10 +29,11 @@ from .world.sim import SimConfig, simulate
 
 GROUPS = ("hd", "t_up", "t_down", "border", "border_free", "map", "map_free", "ol", "iol", "bi")
 
-# A run keeps every recorded spike in memory for its decoders (and a merged copy of them at the end), so its
-# peak memory grows with its length: measured 320 MB at 30 s and 643 MB at 120 s of env 2 with every group
-# recorded (the CLI's run), ~3.6 MB per robot-second over ~210 MB of compiled kernels and network.
-MEMORY_BASE_B, MEMORY_PER_S_B = 210e6, 3.6e6
+# A run keeps every recorded spike in memory for its decoders (as narrow ints, and a merged int64 copy at the
+# end), so its peak memory grows with its length: measured 256 MB at 10 s, 306 MB at 40 s and 490 MB at 120 s
+# of env 2 with every group recorded (the CLI's run), ~2.3 MB per robot-second over ~240 MB of compiled
+# kernels and network.
+MEMORY_BASE_B, MEMORY_PER_S_B = 240e6, 2.3e6
 
 
 def check_duration(duration_s: float, window_s: float = 0.1, what: str = "duration") -> None:

@@ -17,6 +17,7 @@ from typing import Protocol
 import numpy as np
 
 from ..network import Network, Probe
+from .frames import small_int
 from .records import Chunk, Part, ProbeData, merge_parts
 
 __all__ = ["BatchRecorder", "ProbeData", "Sink", "TraceOptions", "merge", "probe_gids", "probe_ids"]
@@ -217,11 +218,11 @@ class BatchRecorder:
         counts = np.fromiter(map(len, self._fired), np.int64, len(self._fired))
         steps = np.repeat(np.array(self._fired_t, np.int64), counts)
         out = {}
-        for pi, to_id in self.spike_probes:
+        for pi, to_id in self.spike_probes:  # kept as narrow ints: a long run holds every spike until it ends
             ids = to_id[fired]
             m = ids >= 0
             if m.any():
-                out[pi] = (steps[m], ids[m])
+                out[pi] = (small_int(steps[m]), small_int(ids[m]))
         return out
 
     def finish(self) -> None:

@@ -101,6 +101,26 @@ def _upto(steps: np.ndarray, end: int | None) -> np.ndarray:
     return np.ones(len(steps), bool) if end is None else steps <= end
 
 
+def _sorted_spikes(got: list[tuple[np.ndarray, np.ndarray]], end: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """Chunks' (steps, ids) as int64, sorted by step then id, up to step ``end``. Filled in place and sorted
+    only when out of order (one actor's chunks already are): the copies a concatenation, a cast and a sort
+    would make held ~48 bytes per spike at once, the largest part of a long run's memory."""
+    n = sum(len(g[0]) for g in got)
+    s, i = np.empty(n, np.int64), np.empty(n, np.int64)
+    k = 0
+    for gs, gi in got:
+        s[k : k + len(gs)], i[k : k + len(gs)] = gs, gi
+        k += len(gs)
+    if end is not None and n and s.max() > end:
+        keep = s <= end
+        s, i = s[keep], i[keep]
+    ds = np.diff(s)
+    if (ds < 0).any() or ((ds == 0) & (np.diff(i) < 0)).any():
+        o = np.lexsort((i, s))
+        s, i = s[o], i[o]
+    return s, i
+
+
 def merge_parts(probes: list[Probe], ids: list[np.ndarray], parts: list[Part], end: int | None = None
                 ) -> dict[str, ProbeData]:  # fmt: skip
     """One ProbeData per probe, in the probe's id order, from every part's chunks up to step ``end``."""
@@ -110,12 +130,7 @@ def merge_parts(probes: list[Probe], ids: list[np.ndarray], parts: list[Part], e
         if p.var == "spikes":
             got = [c.spikes[pi] for part in parts for c in part.chunks if pi in c.spikes]
             if got:
-                s = np.concatenate([g[0] for g in got]).astype(np.int64)
-                i = np.concatenate([g[1] for g in got]).astype(np.int64)
-                keep = _upto(s, end)
-                s, i = s[keep], i[keep]
-                o = np.lexsort((i, s))
-                d.spike_steps, d.spike_ids = s[o], i[o]
+                d.spike_steps, d.spike_ids = _sorted_spikes(got, end)
         else:
             holders = [part for part in parts if pi in part.columns]
             for k, part in enumerate(holders):
