@@ -29,11 +29,12 @@ def _run_both(net, steps, sched, **kw):
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 10**6), batching=st.sampled_from(["core", "worker"]), threads=st.sampled_from([1, 2]))
-def test_forgetful_networks_match_reference_and_visited_counters(seed, batching, threads):
+@given(seed=st.integers(0, 10**6), batching=st.sampled_from(["core", "worker"]))
+def test_forgetful_networks_match_reference_and_visited_counters(seed, batching):
+    """(Batches cut into parts: tests/test_engine_parts.py, with ``forget`` as well.)"""
     net, sched, steps = random_network(seed, forget=0.6)
     probe_everything(net)
-    lazy, eager = _run_both(net, steps, sched, batching=batching, threads=threads)
+    lazy, eager = _run_both(net, steps, sched, batching=batching)
     assert_matches_reference(net, sched, steps, lazy)  # u and v of a forgotten compartment read as 0
     np.testing.assert_array_equal(lazy.counters, eager.counters)
 

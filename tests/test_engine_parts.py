@@ -52,9 +52,10 @@ class RandomCuts:
     max_cx=st.sampled_from([64, 300, 1024]),
     batching=st.sampled_from(["core", "worker"]),
     n_workers=st.integers(1, 2),
+    forget=st.sampled_from([0.0, 0.6]),  # and many compartments that forget in one step (CoreBatch.lazym)
 )
-def test_random_cuts_match_reference_and_counters(monkeypatch, seed, max_cx, batching, n_workers):
-    net, sched, steps = random_network(seed, neurons=120)
+def test_random_cuts_match_reference_and_counters(monkeypatch, seed, max_cx, batching, n_workers, forget):
+    net, sched, steps = random_network(seed, neurons=120, forget=forget)
     probe_everything(net)
     limits = CoreLimits(max_cx=max(max_cx, max(g.cx_per_neuron for g in net.groups.values())))
     n_cores = map_network(flatten(net), limits).n_cores
