@@ -379,8 +379,9 @@ class CoreBatch:
     def state(self, var: str, local: np.ndarray) -> np.ndarray:
         """``var`` ("u" or "v") of the compartments ``local`` after the last step. A compartment that forgets
         in one step (``lazym``) and was not updated in the last step keeps a stale value, which is read as 0."""
-        stale = np.unpackbits((self.lazym[:, 0] & ~self.pendm).astype("<u8").view(np.uint8), bitorder="little")
-        return np.where(stale[local] == 1, 0, getattr(self, var)[local])
+        w = local >> 6
+        stale = ((self.lazym[w, 0] & ~self.pendm[w]) >> (local & 63).astype(np.uint64)) & np.uint64(1)
+        return np.where(stale == 1, 0, getattr(self, var)[local])
 
     @property
     def fired_gids(self) -> np.ndarray:
