@@ -215,9 +215,10 @@ class CoreBatch:
         self.pokem = np.zeros(words, np.uint64)
         self.visit = _bitmap(np.nonzero(self.live == K.LIVE_ALWAYS)[0], words)
         # the kernel does not visit a compartment that forgets in one step to return it to rest, it only
-        # counts that update (``pendm``: those whose last update was the last step's and left state)
+        # counts that update (``pendm``: those whose last update was the last step's and left state). Column 0:
+        # all of them; column 1: those that are leaves (the kernel updates them first, on their own path)
         forgets = forgets_in_one_step(prm)
-        self.lazym = np.stack([_bitmap(np.nonzero(forgets)[0], words),  # and those that are leaves
+        self.lazym = np.stack([_bitmap(np.nonzero(forgets)[0], words),
                                _bitmap(np.nonzero(forgets & (path >= K.C_LEAF_U))[0], words)], 1)  # fmt: skip
         self.pendm = np.zeros(words, np.uint64)
         ends = self.cx_core[np.minimum(64 * np.arange(words) + 63, n - 1)]

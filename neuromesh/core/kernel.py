@@ -821,12 +821,12 @@ def learn_epoch(
         xsl = ls_x[j]
         ysl = ls_y[j]
         w0 = np.int64(s_w[s])
-        te = epoch[sp]
-        ep = t // te
         if not (by_u[sp] or (on_x0[sp] and x0[xsl] != 0) or (on_y0[sp] and y0[ysl] != 0)) and (
             rule_ptr[sp, 0] == rule_ptr[sp, 1] or _settled(w0, wq[sp, 0], wq[sp, 1], wq[sp, 2])
         ):
             continue
+        te = epoch[sp]
+        ep = t // te
         d0 = np.int64(s_delay[s])
         g0 = np.int64(s_tag[s]) if s_tag.shape[0] else np.int64(0)
         for tgt in range(3):

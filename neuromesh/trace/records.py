@@ -101,17 +101,13 @@ def _upto(steps: np.ndarray, end: int | None) -> np.ndarray:
     return np.ones(len(steps), bool) if end is None else steps <= end
 
 
-def _sorted_spikes(got: list[tuple[np.ndarray, np.ndarray]], end: int | None) -> tuple[np.ndarray, np.ndarray]:
-    """Chunks' (steps, ids) as int64, sorted by step then id, up to step ``end``. Filled in place and sorted
-    only when out of order (one actor's chunks already are): the copies a concatenation, a cast and a sort
-    would make held ~48 bytes per spike at once, the largest part of a long run's memory."""
-    n = sum(len(g[0]) for g in got)
-    s, i = np.empty(n, np.int64), np.empty(n, np.int64)
-    k = 0
-    for gs, gi in got:
-        s[k : k + len(gs)], i[k : k + len(gs)] = gs, gi
-        k += len(gs)
-    if end is not None and n and s.max() > end:
+def _merged_spikes(got: list[tuple[np.ndarray, np.ndarray]], end: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """Chunks' (steps, ids) as int64, sorted by step then id, up to step ``end``. Cast while concatenated,
+    masked and sorted only where needed (one actor's chunks are in order already): a concatenation, a cast,
+    a mask and a sort, each a copy, held ~48 bytes per spike at once, most of a long run's memory."""
+    s = np.concatenate([g[0] for g in got], dtype=np.int64)
+    i = np.concatenate([g[1] for g in got], dtype=np.int64)
+    if end is not None and len(s) and s.max() > end:
         keep = s <= end
         s, i = s[keep], i[keep]
     ds = np.diff(s)
@@ -130,7 +126,7 @@ def merge_parts(probes: list[Probe], ids: list[np.ndarray], parts: list[Part], e
         if p.var == "spikes":
             got = [c.spikes[pi] for part in parts for c in part.chunks if pi in c.spikes]
             if got:
-                d.spike_steps, d.spike_ids = _sorted_spikes(got, end)
+                d.spike_steps, d.spike_ids = _merged_spikes(got, end)
         else:
             holders = [part for part in parts if pi in part.columns]
             for k, part in enumerate(holders):
