@@ -35,8 +35,10 @@ def _cx(rng: np.random.Generator, forget: float = 0.0, **kw) -> Compartment:
         vmax_exp=int(rng.choice([7, 7, 1])),
         noise=noise,
     )
-    if forget and rng.random() < forget:  # one that forgets everything in one step (CoreBatch.lazym)
-        args.update(du=4096, dv=4096, bias=0, refract=1, noise=None)
+    if forget and rng.random() < forget:  # one that rests in one step (CoreBatch.lazym), some of them biased
+        args.update(du=4096, dv=4096, bias=int(rng.choice([0, 0, rng.integers(-5, 6)])), refract=1, noise=None)
+        if args["bias"] > 0 and rng.random() < 0.5:  # above threshold at rest: quiet only as an AND
+            args.update(vth=0)
     args.update(kw)
     return Compartment(**args)
 
@@ -46,7 +48,10 @@ def _tree(rng: np.random.Generator, forget: float) -> Neuron:
     a = _cx(rng, forget, thr_mode=str(rng.choice(["spike", "pass_v"])), stack_out=str(rng.choice(["v", "u"])))
     b = _cx(rng, forget, thr_mode=str(rng.choice(["spike", "pass_v"])))
     two = op in ("PASS", "BLOCK") or rng.random() < 0.5
-    comps = {"soma": _cx(rng, forget), "a": a}
+    soma = _cx(rng, forget)
+    if forget and rng.random() < forget / 2:  # a coincidence soma (transition, border cells): quiet only as an AND
+        op, soma = "AND", _cx(rng, 1.0, bias=int(rng.integers(1, 6)), vth=0)
+    comps = {"soma": soma, "a": a}
     if two:
         comps["b"] = b
         if rng.random() < 0.4:  # a deeper tree: b has its own child
@@ -58,7 +63,8 @@ def _tree(rng: np.random.Generator, forget: float) -> Neuron:
 def random_network(seed: int, learning: bool = True, neurons: int = 7,
                    forget: float = 0.0) -> tuple[Network, SpikeSchedule, int]:  # fmt: skip
     """(network, input schedule, steps) drawn from ``seed``; each group has 1 .. ``neurons`` - 1 neurons;
-    ``forget``: the share of compartments that forget everything in one step (0: as drawn, ~0.5 %)."""
+    ``forget``: the share of compartments drawn to rest in one step (0: as drawn, ~0.5 %); a third of them
+    biased (resting at their bias when it is quiet: CoreBatch.rests_in_one_step)."""
     rng = np.random.default_rng(seed)
     net = Network(name=f"rand{seed}", seed=int(rng.integers(0, 2**31)))
     net.input("in", int(rng.integers(1, 6)))

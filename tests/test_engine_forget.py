@@ -1,6 +1,7 @@
-"""Compartments that forget everything in one step are not visited to return to rest (CoreBatch.lazym):
-the kernel only counts that update, and a parent clears what such a child pushed. Spikes, state and
-counters must be those of visiting them, which is what the kernel does with the predicate switched off."""
+"""Compartments that rest in one step are not visited to return to rest (CoreBatch.lazym): the kernel only
+counts that update (every step, for a biased one), and a parent clears what such a child pushed. Spikes,
+state and counters must be those of visiting them, which is what the kernel does with the predicate
+switched off."""
 
 import numpy as np
 import pytest
@@ -8,10 +9,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from neuromesh.core import batch as batch_module
-from neuromesh.flat import flatten
+from neuromesh.flat import P, flatten
 from neuromesh.inputs import SpikeSchedule
 from neuromesh.model.compartment import Compartment, Noise
-from neuromesh.model.dendrite import Join, Neuron
+from neuromesh.model.dendrite import AND, Join, Neuron
 from neuromesh.network import Network
 from neuromesh.runtime.local import run_local
 from tests.netgen import probe_everything, random_network
@@ -23,7 +24,7 @@ FORGETS = dict(du=4096, dv=4096)
 def _run_both(net, steps, sched, **kw):
     lazy = run_local(net, steps, schedule=sched, **kw)
     with pytest.MonkeyPatch.context() as mp:  # every compartment visited until it is at rest
-        mp.setattr(batch_module, "forgets_in_one_step", lambda prm: np.zeros(prm.shape[1], bool))
+        mp.setattr(batch_module, "rests_in_one_step", lambda prm: np.zeros(prm.shape[1], bool))
         eager = run_local(net, steps, schedule=sched, **kw)
     return lazy, eager
 
@@ -35,32 +36,85 @@ def test_forgetful_networks_match_reference_and_visited_counters(seed, batching)
     net, sched, steps = random_network(seed, forget=0.6)
     probe_everything(net)
     lazy, eager = _run_both(net, steps, sched, batching=batching)
-    assert_matches_reference(net, sched, steps, lazy)  # u and v of a forgotten compartment read as 0
+    assert_matches_reference(net, sched, steps, lazy)  # u and v of a resting compartment read as its rest
     np.testing.assert_array_equal(lazy.counters, eager.counters)
 
 
-def test_generated_networks_hold_forgetful_compartments():
-    """Or the equivalence above would test nothing new."""
-    prm = [flatten(random_network(seed, forget=0.6)[0]).params for seed in range(20)]
-    share = np.mean(np.concatenate([batch_module.forgets_in_one_step(p) for p in prm]))
-    assert 0.3 < share < 0.9
+def test_generated_networks_hold_resting_compartments():
+    """Or the equivalence above would test nothing new: many rest at 0, some at their bias, and some of
+    those above their threshold (AND joins, which only their children's spikes can open)."""
+    prm = np.concatenate([flatten(random_network(seed, forget=0.6)[0]).params for seed in range(40)], 1)
+    rests = batch_module.rests_in_one_step(prm)
+    assert 0.3 < rests.mean() < 0.9
+    biased = rests & (prm[P["bias"]] != 0)
+    assert biased.sum() >= 20
+    assert (biased & (prm[P["bias"]] > prm[P["vth"]]) & (prm[P["join_op"]] == AND)).sum() >= 5
 
 
-def test_which_compartments_forget_in_one_step():
+def test_which_compartments_rest_in_one_step():
     net = Network(seed=0)
     cases = {
         "forgets": Compartment(vth=5, **FORGETS),
         "keeps_u": Compartment(du=4095, dv=4096),
         "keeps_v": Compartment(du=4096, dv=0),
-        "biased": Compartment(bias=1, **FORGETS),
+        "biased_below_vth": Compartment(bias=1, vth=1, **FORGETS),  # rests at v = 1, not above vth (64)
+        "biased_fires": Compartment(bias=100, bias_exp=7, vth=1, **FORGETS),  # fires every step
         "noisy": Compartment(noise=Noise(target="v", exp=4), **FORGETS),
         "refractory": Compartment(refract=2, **FORGETS),
     }
+    gate = Compartment(vth=10, **FORGETS)
+    trees = {
+        "and_soma": Neuron(
+            {"a": gate, "b": gate, "soma": Compartment(vth=0, bias=1, **FORGETS)}, {"soma": Join("AND", "a", "b")}
+        ),  # quiet above vth: the AND needs both children
+        "or_soma": Neuron(
+            {"a": gate, "b": gate, "soma": Compartment(vth=0, bias=1, **FORGETS)}, {"soma": Join("OR", "a", "b")}
+        ),  # fires at rest
+        "pushes_bias": Neuron(
+            {"a": Compartment(bias=1, vth=5, **FORGETS), "soma": Compartment(vth=1000, **FORGETS)},
+            {"soma": Join("ADD", "a")},
+        ),  # below vth, but pushes its v = bias every step
+        "pushes_u": Neuron(
+            {"a": Compartment(bias=1, vth=5, stack_out="u", **FORGETS), "soma": Compartment(vth=1000, **FORGETS)},
+            {"soma": Join("ADD", "a")},
+        ),  # u = 0
+    }
     for name, cx in cases.items():
         net.group(name, 1, cx)
+    for name, neuron in trees.items():
+        net.group(name, 1, neuron)
     flat = flatten(net)
-    got = batch_module.forgets_in_one_step(flat.params)
-    assert [name for name in cases if got[net.groups[name].gids()[0]]] == ["forgets"]
+    got = batch_module.rests_in_one_step(flat.params)
+    rest = [name for name in cases if got[net.groups[name].gids()[0]]]
+    assert rest == ["forgets", "biased_below_vth"]
+    assert [got[net.groups[n].gids(c)[0]] for n, c in [("and_soma", "soma"), ("and_soma", "a"), ("or_soma", "soma"),
+            ("pushes_bias", "a"), ("pushes_u", "a")]] == [True, True, False, False, True]  # fmt: skip
+
+
+def test_a_biased_and_soma_counts_by_hand():
+    """The transition neurons' soma: AND of two gates, bias 1 above vth 0. It rests at v = 1 and is active
+    every step; it fires only at the step both gates spike (step 1), and its v is probed at rest too. At
+    step 3 its own inputs cancel: still an active update (the bias), though the kernel skips it."""
+    net = Network(seed=0)
+    net.input("in", 4)
+    gate = Compartment(vth=10, **FORGETS)
+    neuron = Neuron(
+        {"a": gate, "b": gate, "soma": Compartment(vth=0, bias=1, **FORGETS)}, {"soma": Join("AND", "a", "b")}
+    )
+    net.group("n", 1, neuron)
+    net.connect("in", ("n", "a"), w=64, kind="edges", pre=[0], post=[0])
+    net.connect("in", ("n", "b"), w=64, kind="edges", pre=[1], post=[0])
+    net.connect("in", ("n", "soma"), w=[10, -10], kind="edges", pre=[2, 3], post=[0, 0], sign_mode="mixed")
+    net.probe("n", "spikes")
+    net.probe("n", "v", compartment="soma")
+    sched = SpikeSchedule()
+    sched.add(net, "in", [1, 1, 3, 3, 4], [0, 1, 2, 3, 0])  # both gates at step 1, gate a alone at step 4
+    r = run_local(net, 6, schedule=sched)
+    assert r["n:spikes"].spike_steps.tolist() == [1]
+    assert r["n.soma:v"].values[:, 0].tolist() == [0, 1, 1, 1, 1, 1]  # reset at the spike, then rest again
+    spikes, syn, active, inactive = r.counters[0, :4]
+    # active: the soma 6 times; gate a at 1 (fed) and 2 (returns), gate b at 1 and 2, gate a at 4 and 5
+    assert (spikes, syn, active, inactive) == (1, 5, 6 + 6, 6 * 3 - 12)
 
 
 def test_a_forgetful_tree_counts_by_hand():

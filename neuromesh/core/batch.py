@@ -92,8 +92,11 @@ class CoreBatch:
         )
         sizes = [len(mapping.cores_gids[c]) for c in cores]
         self.core_ptr = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        # the kernel does not visit a compartment that rests in one step to return it to rest (rests_in_one_step),
+        # it only counts that update (``pendm``: those whose last update was the last step's and left state)
+        rests = rests_in_one_step(prm)
         # noisy and biased compartments may change every step; the others only when live or poked
-        always = (prm[P["noise_target"]] != 0) | (prm[P["bias"]] != 0)
+        always = ((prm[P["noise_target"]] != 0) | (prm[P["bias"]] != 0)) & ~rests
         self.live = np.where(always, K.LIVE_ALWAYS, K.LIVE_NO).astype(np.int8)
         self.parent = np.full(n, -1, np.int64)
         for row in (P["child_a"], P["child_b"]):
@@ -214,12 +217,12 @@ class CoreBatch:
         self.qmask = np.zeros((ring, words), np.uint64)
         self.pokem = np.zeros(words, np.uint64)
         self.visit = _bitmap(np.nonzero(self.live == K.LIVE_ALWAYS)[0], words)
-        # the kernel does not visit a compartment that forgets in one step to return it to rest, it only
-        # counts that update (``pendm``: those whose last update was the last step's and left state). Column 0:
-        # all of them; column 1: those that are leaves (the kernel updates them first, on their own path)
-        forgets = forgets_in_one_step(prm)
-        self.lazym = np.stack([_bitmap(np.nonzero(forgets)[0], words),
-                               _bitmap(np.nonzero(forgets & (path >= K.C_LEAF_U))[0], words)], 1)  # fmt: skip
+        # column 0: the compartments that rest in one step; 1: those of them that are unbiased leaves (their rest
+        # is 0, the kernel updates them first, on their own path); 2: the biased ones (an update at rest is
+        # active, so it is counted every step they are not visited)
+        biased = prm[P["bias"]] != 0
+        self.lazym = np.stack([_bitmap(np.nonzero(r)[0], words) for r in
+                               (rests, rests & ~biased & (path >= K.C_LEAF_U), rests & biased)], 1)  # fmt: skip
         self.pendm = np.zeros(words, np.uint64)
         ends = self.cx_core[np.minimum(64 * np.arange(words) + 63, n - 1)]
         self.wcore = np.where(self.cx_core[64 * np.arange(words)] == ends, ends, -1).astype(np.int32)  # -1: cores
@@ -378,11 +381,14 @@ class CoreBatch:
 
     # ------------------------------------------------------------------ views for probes
     def state(self, var: str, local: np.ndarray) -> np.ndarray:
-        """``var`` ("u" or "v") of the compartments ``local`` after the last step. A compartment that forgets
-        in one step (``lazym``) and was not updated in the last step keeps a stale value, which is read as 0."""
+        """``var`` ("u" or "v") of the compartments ``local`` after the last step. A compartment that rests in
+        one step (``lazym``) and was not updated in the last step keeps a stale value; its state is its rest:
+        u = 0, v = its bias clipped to [vmin, vmax] (rests_in_one_step)."""
         w = local >> 6
         stale = ((self.lazym[w, 0] & ~self.pendm[w]) >> (local & 63).astype(np.uint64)) & np.uint64(1)
-        return np.where(stale == 1, 0, getattr(self, var)[local])
+        c = self.cfg[local]
+        rest = np.clip(c[:, K.C_BIAS], c[:, K.C_VMIN], c[:, K.C_VMAX]) if var == "v" else 0
+        return np.where(stale == 1, rest, getattr(self, var)[local])
 
     @property
     def fired_gids(self) -> np.ndarray:
@@ -490,15 +496,25 @@ class _LearningState:
                 self.by_u)  # fmt: skip
 
 
-def forgets_in_one_step(prm: np.ndarray) -> np.ndarray:
-    """Which compartments (columns of ``prm``, rows as ``flat.P``) are back at rest the step after any update
-    that had no input: full decay of u and v, no bias or noise, a one-step refractory period, 0 within
-    [vmin, vmax] and not above vth. Their state needs no visit to clear: the parent clears what a child
-    pushed once it has read it. Most dendrite leaves are such: 40 % of SLAM's updates were their returns to
-    rest."""
-    out = (prm[P["du"]] == fx.DECAY_ONE) & (prm[P["dv"]] == fx.DECAY_ONE) & (prm[P["bias"]] == 0)
-    out &= (prm[P["noise_target"]] == 0) & (prm[P["refract"]] == 1) & (prm[P["vth"]] >= 0)
-    return out & (prm[P["vmin"]] <= 0) & (prm[P["vmax"]] >= 0)
+def rests_in_one_step(prm: np.ndarray) -> np.ndarray:
+    """Which compartments (columns of ``prm``, rows as ``flat.P``) are at a rest that pushes and fires nothing
+    the step after any update that had no input, whatever their state before: full decay of u and v, no
+    noise, a one-step refractory period (so an update never depends on the state it starts from), and a
+    silent rest, u = 0 and v = bias clipped to [vmin, vmax] (0 when unbiased), that is not above vth, or is
+    but cannot fire: an AND join whose children pushed no spike. Such a compartment needs no visit to
+    return to rest, and a parent clears what it pushed once read. Most dendrite leaves are such (40 % of
+    SLAM's updates were their returns to rest), and so are the biased somas of AND coincidences (the
+    transition and border cells: 500 of SLAM's 1500 visits a step of tree members)."""
+    g = lambda k: prm[P[k]]  # noqa: E731
+    out = (g("du") == fx.DECAY_ONE) & (g("dv") == fx.DECAY_ONE) & (g("noise_target") == 0) & (g("refract") == 1)
+    v_rest = np.clip(g("bias"), g("vmin"), g("vmax"))
+    # the kernel's general path (a tree member) applies the join; a point neuron (a root alone) fires on theta
+    joined = (g("child_a") >= 0) | (g("is_root") == 0)
+    blocked = joined & (g("join_op") == AND) & (g("thr_mode") != THR_PASS_V)  # s = theta AND spikes of children
+    pushed = np.where(g("thr_mode") == THR_PASS_V, 0, np.where(g("stack_out") == STACK_V, v_rest, 0))
+    quiet = ((v_rest <= g("vth")) | blocked) & ((pushed == 0) | (g("is_root") != 0))  # a root pushes to no one
+    # an unbiased one must rest at 0: the kernel takes an update from (0, 0) without input for the identity
+    return out & quiet & ((g("bias") != 0) | (v_rest == 0))
 
 
 def _bitmap(idx: np.ndarray, words: int) -> np.ndarray:

@@ -269,9 +269,10 @@ def _part(t, seed, part, lo, hi, shared, cnt):
         poked = pokem[wi]  # this word's pokes: from earlier words, then from its own children below
         fed = qm[wi]  # who has input: a non-zero slot always has its bit (set by its first event)
         lazy = lazym[wi, 0]
+        rest_act = lazym[wi, 2]  # the biased ones among them: an update at rest is active
         pend = pendm[wi]
-        stale = lazy & ~pend  # forgetful ones not updated in the last step: their stored state reads as 0
-        fl = fed & lazym[wi, 1]  # forgetful leaves with input (their only visits), first: they need no order
+        stale = lazy & ~pend  # resting ones not updated in the last step: their stored state is stale
+        fl = fed & lazym[wi, 1]  # resting unbiased leaves with input (their only visits), first: they need no order
         m = (visit[wi] | fed | poked) & ~fl
         seen = m | fl
         qm[wi] = 0
@@ -322,6 +323,7 @@ def _part(t, seed, part, lo, hi, shared, cnt):
             if lv == LIVE_NO and q == 0 and not (poked & _bit(i)):
                 val[i] = 0
                 spk[i] = False
+                act |= rest_act & _bit(i)
                 continue
             g = cfg[i, C_GENERAL]
             pk = -1  # the parent this update pokes
@@ -405,7 +407,8 @@ def _part(t, seed, part, lo, hi, shared, cnt):
                     seen |= _bit(pk)
                 else:
                     pokem[pk >> 6] |= _bit(pk)
-            if lv != LIVE_NO or ((val[i] != 0 or spk[i]) and not lazy & _bit(i)):
+            # a biased resting one stores what it updated even when that is 0 (its rest is not): it is not stale
+            if lv != LIVE_NO or ((val[i] != 0 or spk[i]) and not lazy & _bit(i)) or rest_act & _bit(i):
                 keep |= _bit(i)
             act |= _bit(i)
             if f == 1:
@@ -413,7 +416,7 @@ def _part(t, seed, part, lo, hi, shared, cnt):
                 fired_t[i] = t
                 n_spk += 1
                 cnt[cx_core[i], CNT_SPIKES] += 1
-        act |= pend & ~seen  # and the forgetful ones' returns to rest, counted as the visits they replace
+        act |= (pend | rest_act) & ~seen  # and the resting ones' updates, counted as the visits they replace
         k = wcore[wi]
         if k >= 0:  # the word lies in one core
             n_act = _popcount(act)
@@ -471,10 +474,11 @@ def step(
     always come later in index order). The scan walks their set bits in index order, so the
     compartments at rest cost nothing, not even a branch; each counts as an inactive update.
 
-    A compartment that forgets everything in one step (``lazym``, CoreBatch.forgets_in_one_step) is not
-    visited to return to rest: ``pendm`` marks those whose last update, in the last step, left state, and
-    their return is only counted. Their stored state is then stale and read as zero (``lazym & ~pendm``),
-    and what they pushed is cleared by the parent once read (a child's only reader).
+    A compartment that rests in one step (``lazym``, CoreBatch.rests_in_one_step) is not visited to return
+    to rest: ``pendm`` marks those whose last update, in the last step, left state, and their return is only
+    counted, as is every update at rest of a biased one. Their stored state is then stale (``lazym &
+    ~pendm``): it is never an update's input, and probes read the rest; what they pushed is cleared by the
+    parent once read (a child's only reader).
 
     The batch is cut into parts (``part_lo``: their first compartments, then n; CoreBatch.set_parts). One
     part runs inline; several run at once, one per thread, each counting into its own ``part_cnt`` table
