@@ -10,7 +10,10 @@ from hypothesis import strategies as st
 from nets.slam.run import GROUPS, run_slam
 from neuromesh.core.batch import CoreBatch
 from neuromesh.flat import flatten
+from neuromesh.inputs import SpikeSchedule
 from neuromesh.mapping import CoreLimits, map_network
+from neuromesh.model.compartment import Compartment
+from neuromesh.network import Network
 from neuromesh.runtime.local import run_local
 from tests.netgen import probe_everything, random_network
 from tests.test_engine_vs_reference import assert_matches_reference
@@ -106,3 +109,56 @@ def test_slam_on_two_parts_equals_one(monkeypatch):
         np.testing.assert_array_equal(a.spike_ids, b.spike_ids, err_msg=g)
     np.testing.assert_array_equal(one.result.counters, two.result.counters)
     assert one.metrics["heading_error_mean_deg"] == two.metrics["heading_error_mean_deg"]
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_interleaved_cores_step_as_the_sorted_batch(monkeypatch, seed):
+    """A batch built for 3 parts holds every third core in turn (set_parts), so each part takes a share of
+    every group. Each step's fired somas must still come out in the order of the cores sorted (the order
+    of the uncut batch), which the packets, the records and the live tap all follow; counters and state
+    equal too. Four groups on ~12 cores, driven so that most steps fire somas on several cores."""
+    from neuromesh.core import batch as batch_module
+
+    monkeypatch.setattr(batch_module, "MIN_PART_CX", 16)
+    rng = np.random.default_rng(seed)
+    net = Network(seed=seed)
+    net.input("in", 40)
+    for g in range(4):
+        net.group(f"g{g}", 150, Compartment(du=2048, dv=1024, vth=int(rng.integers(2, 8)), refract=2))
+    for g in range(4):
+        net.connect("in", f"g{g}", w=rng.integers(0, 120, (40, 150)), kind="dense", name=f"in->g{g}")
+        net.connect(f"g{g}", f"g{(g + 1) % 4}", w=rng.integers(-80, 60, (150, 150)), kind="dense", sign_mode="mixed",
+                    name=f"g{g}->g{(g + 1) % 4}")  # fmt: skip
+    probe_everything(net)
+    steps = 40
+    sched = SpikeSchedule()
+    t, i = np.nonzero(rng.random((steps, 40)) < 0.15)
+    sched.add(net, "in", t + 1, i)
+    fired, cores = [], []
+    step, block = CoreBatch.step, CoreBatch.run_block
+
+    def log_step(b, t, packets=()):
+        out = step(b, t, packets)
+        fired[-1].append(b.fired_gids.tolist())
+        return out
+
+    def log_block(b, t0, n, in_ptr, in_src, spk_ptr, spk_out):
+        k = block(b, t0, n, in_ptr, in_src, spk_ptr, spk_out)
+        fired[-1].extend(b.gids[spk_out[spk_ptr[s] : spk_ptr[s + 1]]].tolist() for s in range(k))
+        cores.append(list(b.cores))
+        return k
+
+    monkeypatch.setattr(CoreBatch, "step", log_step)
+    monkeypatch.setattr(CoreBatch, "run_block", log_block)
+    runs = []
+    for threads in (1, 3):
+        fired.append([])
+        runs.append(run_local(net, steps, schedule=sched, limits=CoreLimits(max_cx=64), threads=threads))
+    one, three = runs
+    assert cores[0] == sorted(cores[0]) and cores[-1] != sorted(cores[-1])  # interleaved: the case under test
+    mapping = one.mapping
+    several = [len({mapping.core_of[g] for g in f}) > 1 for f in fired[0]]
+    assert sum(several) > steps / 2
+    assert fired[0] == fired[1]
+    np.testing.assert_array_equal(one.counters, three.counters)
+    assert_matches_reference(net, sched, steps, three)

@@ -14,6 +14,8 @@ in the batch are one contiguous range whatever the number of cores they reach.
 
 A big batch is cut into parts that step at once on numba's threads (set_parts): each a run of bitmap
 words that no dendritic tree crosses, so no two parts touch the same word, compartment or counter row.
+Such a batch holds its cores interleaved, each part every k-th one, and sorts each step's fired somas
+back into the order of its cores sorted.
 """
 
 from __future__ import annotations
@@ -65,13 +67,24 @@ class CoreBatch:
         bad = [c for c in cores if not 0 <= c < mapping.n_cores]
         if bad or not cores:
             raise ValueError(f"CoreBatch: cores must be chip cores in [0, {mapping.n_cores}), got {list(cores)}")
+        in_order = np.concatenate([mapping.cores_gids[c] for c in cores])
+        n = len(in_order)
+        k = min(int(threads), n // MIN_PART_CX)
+        if k > 1:  # each part takes every k-th core (see set_parts), and so its share of every group
+            cores = [c for j in range(k) for c in cores[j::k]]
         self.cores = cores
         self.seed = flat.seed
         self.gids = np.concatenate([mapping.cores_gids[c] for c in cores])
-        n = len(self.gids)
         lut = np.full(flat.n, -1, np.int64)
         lut[self.gids] = np.arange(n)
         self.lut = lut
+        # a step's fired somas are put back in the order of the cores sorted (kernel.step), as if uncut: rows
+        # rank (a compartment's place in that order), the compartment at each place, and room to sort in
+        self.spk_order = np.zeros((3, 0), np.int64)
+        if k > 1:
+            rank = np.empty(n, np.int64)
+            rank[lut[in_order]] = np.arange(n)
+            self.spk_order = np.stack([rank, lut[in_order], np.zeros(n, np.int64)])
         self.cx_core = np.repeat(np.arange(len(cores)), [len(mapping.cores_gids[c]) for c in cores]).astype(np.int32)
         prm = flat.params[:, self.gids].copy()
         for row in (P["child_a"], P["child_b"]):
@@ -124,7 +137,8 @@ class CoreBatch:
         # each synapse's input axon: (core, source) ranked in the cores' axon tables back to back
         n_gids = np.int64(flat.n)
         wire_keys = np.concatenate([c * n_gids + mapping.in_axons[c] for c in cores]) if cores else _EMPTY
-        ax = np.searchsorted(wire_keys, mapping.core_of[flat.post[syn]] * n_gids + pre)
+        by_key = np.argsort(wire_keys)  # the cores may be interleaved
+        ax = by_key[np.searchsorted(wire_keys[by_key], mapping.core_of[flat.post[syn]] * n_gids + pre)]
         id_dtype = np.int32 if flat.n_syn < 2**31 else np.int64
         self.syn_ids = syn.astype(id_dtype) if keep_ids else np.zeros(0, id_dtype)  # global ids, kernel order
         sources, src = np.unique(pre, return_inverse=True)  # gids of the presynaptic sources, batch id
@@ -249,8 +263,12 @@ class CoreBatch:
         boundaries that no tree crosses, each of at least MIN_PART_CX compartments; kernel.step runs the
         parts on numba's threads. Any cut gives the same results.
 
-        Cutting by the work each core had done (active updates and synaptic events) instead was slower:
-        B1 on 2 threads ran 19-22k steps/s re-cut so, 25.4k on the equal cut (1 thread: 12-18k)."""
+        A batch built for k > 1 parts holds its cores interleaved (every k-th core, in turn), so each part
+        takes its share of every group: SLAM's groups are placed on runs of cores and work at different
+        phases of its cycle, so contiguous parts took turns (phase 2, the likelihood trees: 121 us on one
+        part, 40 on the other). Measured side by side, SLAM env 2 on two threads: 12.4-14.9k -> 15.4-17.5k
+        steps/s. Cutting by the work each core had done (active updates and synaptic events) instead was
+        slower: B1 on 2 threads ran 19-22k steps/s re-cut so, 25.4k on the equal cut (1 thread: 12-18k)."""
         n = len(self.gids)
         k = max(1, min(int(threads), n // MIN_PART_CX, len(self._cuts) + 1))
         lo = [0]
@@ -285,7 +303,7 @@ class CoreBatch:
             self.ref, self.Q, self.val, self.spk, self.spk_buf, self.fired_t, self.counters, self.cx_core,
             self.soma_src, self.out_ptr, self.out_slot, self.out_axon, self.slot_ptr, self.out_buf, self.route_cost,
             self.visit, self.qmask, self.pokem, self.lazym, self.pendm, self.wcore, self._ax_cnt, self._src_ax_ptr,
-            self._src_cnt, self.part_lo, self._part_cnt, self._part_n,
+            self._src_cnt, self.part_lo, self._part_cnt, self._part_n, self.spk_order,
         )  # fmt: skip
 
     # ------------------------------------------------------------------ blocks of steps

@@ -460,7 +460,7 @@ def step(
     t, seed, axons, n_axons, loop_src, loop_n, starts, ax_start, part_ptr, s_post, s_wact, s_delay, cfg, prm, gid,
     live, parent, core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, soma_src, out_ptr, out_slot,
     out_axon, slot_ptr, out_buf, route_cost, visit, qmask, pokem, lazym, pendm, wcore, ax_cnt, src_ax_ptr, src_cnt,
-    part_lo, part_cnt, part_n,
+    part_lo, part_cnt, part_n, spk_order,
 ):  # fmt: skip
     """One step of a batch: deliver, update in index order (children before parents), route. Returns the
     number of somas fired (local indices in spk_buf). The fired somas with synapses in this batch are left
@@ -483,6 +483,8 @@ def step(
     The batch is cut into parts (``part_lo``: their first compartments, then n; CoreBatch.set_parts). One
     part runs inline; several run at once, one per thread, each counting into its own ``part_cnt`` table
     (added to ``cnt`` afterwards) and its spikes gathered in index order, so any cut gives the same step.
+    A batch whose cores are interleaved for its parts (``spk_order``, CoreBatch.set_parts) puts its fired
+    somas back in the order of its cores sorted: the same spikes, routes and records as one part.
     """
     for i in range(n_axons):
         starts[i] = ax_start[axons[i]]
@@ -509,6 +511,13 @@ def step(
                 for c in range(N_COUNTERS):
                     cnt[k, c] += part_cnt[j, k, c]
                     part_cnt[j, k, c] = 0
+    if spk_order.shape[1] > 0 and n_spk > 1:  # interleaved cores: back in the order of the cores sorted
+        key = spk_order[2]
+        for j in range(n_spk):
+            key[j] = spk_order[0, spk_buf[j]]
+        key[:n_spk].sort()
+        for j in range(n_spk):
+            spk_buf[j] = spk_order[1, key[j]]
     for j in range(n_spk):  # what the fired somas' messages cost on the mesh (route_cost: per soma)
         i = spk_buf[j]
         k = cx_core[i]
