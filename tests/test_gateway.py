@@ -224,3 +224,42 @@ def test_a_live_scan_whose_ranges_do_not_match_its_bearings_is_dropped_and_count
     assert s.counters["scan_wrong_layout"] == 2 and s.ray_bearings is None and not s.scans
     s.push_scan(0.02, [1.0, 1.2, 1.4, 3.0], bearings, 0.1, 2.5)
     assert len(s.scans) == len(s.scan_t) == 1 and s.ray_bearings is not None
+
+
+def test_assemble_against_a_plain_loop():
+    """The compiled expansion of a block (assemble) against sets built per step in Python: speed and place
+    cells, the held scan's neurons per phase rule, pulses that overlap them and each other."""
+    from neuromesh.gateway.assemble import assemble
+
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        n, period, slots = int(rng.integers(1, 40)), int(rng.integers(1, 5)), int(rng.integers(0, 4))
+        speed = np.where(rng.random(n) < 0.3, rng.integers(0, 2, n), -1)
+        place = np.where(rng.random(n) < 0.3, rng.integers(2, 5, n), -1)
+        view_slot = rng.integers(-1, slots, n) if slots else np.full(n, -1)
+        phase = np.arange(n) % period
+        rules = [
+            [(int(r), int(rng.integers(0, 3)) * 10) for r in range(2) if rng.random() < 0.6] for _ in range(period)
+        ]
+        enc = [[rng.choice(8, int(rng.integers(0, 5)), replace=False) for _ in range(2)] for _ in range(slots)]
+        pulses = [(int(rng.integers(-5, n)), int(rng.integers(-5, n + 5)), rng.choice(40, int(rng.integers(0, 4))))
+                  for _ in range(int(rng.integers(0, 4)))]  # fmt: skip
+        want = []
+        for s in range(n):
+            got = {int(speed[s])} - {-1} | {int(place[s])} - {-1}
+            if view_slot[s] >= 0:
+                got |= {base + int(i) for role, base in rules[phase[s]] for i in enc[view_slot[s]][role]}
+            got |= {int(i) for first, last, ids in pulses if first <= s <= last for i in ids}
+            want.append(sorted(got))
+        flat = [a for e in enc for a in e]
+        ptr, gids = assemble(
+            speed.astype(np.int64), place.astype(np.int64), view_slot.astype(np.int64), phase.astype(np.int64),
+            np.cumsum([0] + [len(r) for r in rules]).astype(np.int64),
+            np.array([x for r in rules for x in r], np.int64).reshape(-1, 2),
+            np.cumsum([0] + [len(a) for a in flat]).astype(np.int64),
+            np.concatenate(flat + [np.zeros(0, int)]).astype(np.int64),
+            np.array([(f, last) for f, last, _ in pulses], np.int64).reshape(-1, 2),
+            np.cumsum([0] + [len(ids) for *_, ids in pulses]).astype(np.int64),
+            np.concatenate([ids for *_, ids in pulses] + [np.zeros(0, int)]).astype(np.int64),
+        )  # fmt: skip
+        assert [gids[ptr[s] : ptr[s + 1]].tolist() for s in range(n)] == want

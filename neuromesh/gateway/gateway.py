@@ -31,10 +31,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..arrays import unique
 from ..mapping import Mapping
 from ..network import Network
 from ..runtime.source import Source
+from .assemble import assemble
 from .depth import DepthBins
 from .encoders import PhaseEncoder, SignedRateEncoder, level_neurons
 from .recording import Recording, stamp_span
@@ -173,7 +173,21 @@ class SensorGateway:
         self.place = PhaseEncoder(config.place_period, config.place_phase)
         self._odom = _Stream(recording.odom_t, "odom", self.counters)
         self._scan = _Stream(recording.scan_t, "scan", self.counters)
-        self._encoded: dict[int, dict[str, np.ndarray]] = {}  # scan index -> its sensory / inverse neuron ids
+        self._encoded: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # scan index -> (sensory, inverse) ids
+        # what assemble() needs that never changes: per phase of the view's cycle, the (role, group base) of
+        # each role firing then (0: sensory, 1: inverse), and the pulses' gids
+        base = {name: grp.base for name, grp in net.groups.items()}
+        rules = [[(r, base[config.phase_groups.get((role, ph), g[role])]) for r, (role, phases)
+                  in enumerate((("sensory", config.sensory_phases), ("inverse", config.inverse_phases)))
+                  for p in phases if p == ph] for ph in range(config.sensory_period)]  # fmt: skip
+        self._rules_ptr = np.cumsum([0] + [len(r) for r in rules]).astype(np.int64)
+        self._rules = np.array([x for r in rules for x in r], np.int64).reshape(-1, 2)
+        self._pulse_ptr = np.cumsum([0] + [len(q.ids) for q in config.pulses]).astype(np.int64)
+        self._pulse_gids = np.array([base[q.group] + i for q in config.pulses for i in q.ids], np.int64)
+        self._pulse_steps = np.array([(q.first, q.last) for q in config.pulses], np.int64).reshape(-1, 2)
+        self._speed_base, self._place_base = base[g["speed"]], base[g["place"]]
+        driven = {g[role] for role in ("speed", "sensory", "inverse", "place")}
+        self._driven = sorted(driven | set(config.phase_groups.values()) | {q.group for q in config.pulses})
 
     # -------------------------------------------------------------- validation helpers
     def _odom_ok(self, i: int) -> bool:
@@ -183,8 +197,7 @@ class SensorGateway:
         return True
 
     def _scan_ok(self, i: int) -> bool:
-        sensory, inverse = level_neurons(self.levels_of(self.rec.scans[i]), self.bins.n_levels)
-        self._encoded[i] = {"sensory": sensory, "inverse": inverse}
+        self._encoded[i] = level_neurons(self.levels_of(self.rec.scans[i]), self.bins.n_levels)
         return True
 
     def levels_of(self, scan: np.ndarray) -> np.ndarray:
@@ -207,22 +220,16 @@ class SensorGateway:
         """Sensor time at the end of step t (the latest stamp step t may use)."""
         return self.t0 + t * self.config.dt
 
-    def block(self, t0: int, n: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """Which input neurons fire at steps t0 .. t0+n-1, per input group as (step offsets, neuron ids).
+    def gids_block(self, t0: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Which input neurons fire at steps t0 .. t0+n-1, as gids: (ptr (n+1,), gids sorted within each step).
 
         Blocks must follow each other (state: the streams' positions, the speed encoder). One step is a
-        block of one; a free-running run asks for whole blocks, so the cost per step is a few numpy calls.
+        block of one; a free-running run asks for whole blocks, so the cost per step is a few numpy calls
+        deciding what drives each step, and one compiled pass expanding that (assemble).
         """
         c = self.config
         steps = np.arange(t0, t0 + n, dtype=np.int64)
         now = self.t0 + steps * c.dt
-        g = c.groups
-        out: dict[str, list] = {}
-
-        def emit(group: str, offsets: np.ndarray, ids: np.ndarray) -> None:
-            if len(ids):
-                out.setdefault(group, []).append((offsets, ids))
-
         # odometry -> speed cells (zero-order hold; stale after the timeout)
         stamps, idx = self._odom.take(now[-1], self._odom_ok)
         k, fresh = _Stream.held(stamps, now, c.odom_timeout)
@@ -233,61 +240,47 @@ class SensorGateway:
             omega[fresh] = om[held] if isinstance(om, np.ndarray) else [om[i] for i in held.tolist()]
         self.counters["odom_stale_steps"] += int((~fresh).sum())
         cells = self.speed.block(omega)
-        fired = np.nonzero(cells >= 0)[0]
-        emit(g["speed"], fired, cells[fired])
+        speed = np.where(cells >= 0, self._speed_base + cells, -1)
         # depth -> sensory / inverse neurons at their phases, from the held scan
         self._encoded = {i: e for i, e in self._encoded.items() if i == self._scan.current}  # older ones are done
         stamps, idx = self._scan.take(now[-1], self._scan_ok)
         k, fresh = _Stream.held(stamps, now, c.scan_timeout)
         self.counters["scan_stale_steps"] += int((~fresh).sum())
-        phase = steps % c.sensory_period
-        for role, phases in (("sensory", c.sensory_phases), ("inverse", c.inverse_phases)):
-            for ph in phases:
-                on = np.nonzero(fresh & (phase == ph))[0]
-                group = c.phase_groups.get((role, ph), g[role])
-                for scan in unique(k[on]).tolist():
-                    offs = on[k[on] == scan]
-                    ids = self._encoded[int(idx[scan])][role]
-                    emit(group, np.repeat(offs, len(ids)), np.tile(ids, len(offs)))
+        encoded = [a for i in idx.tolist() for a in self._encoded[i]]  # slot j: (sensory, inverse) of idx[j]
+        enc_ptr = np.cumsum([0] + [len(a) for a in encoded]).astype(np.int64)
+        enc_ids = np.concatenate(encoded).astype(np.int64) if encoded else np.zeros(0, np.int64)
         # the active place cell at its phase
+        place = np.full(n, -1, np.int64)
         on = np.nonzero(steps % c.place_period == c.place_phase)[0]
         if len(on):
             places = np.asarray(self.rec.place_at(now[on]), np.int64)
-            n_places = self.net.groups[g["place"]].n
+            n_places = self.net.groups[c.groups["place"]].n
             bad = (places < 0) | (places >= n_places)
             if bad.any():
                 raise GatewayInputError(
                     f"gateway: the recording's place {int(places[bad][0])} has no place cell (have {n_places})"
                 )
-            emit(g["place"], on, places)
-        for p in c.pulses:
-            on = np.nonzero((steps >= p.first) & (steps <= p.last))[0]
-            emit(p.group, np.repeat(on, len(p.ids)), np.tile(np.asarray(p.ids, np.int64), len(on)))
-        result = {}
-        for group, parts in out.items():
-            offs = np.concatenate([o for o, _ in parts])
-            ids = np.concatenate([i for _, i in parts])
-            key = unique(offs * self.net.groups[group].n + ids)  # sorted by step, then id; pulses may overlap
-            result[group] = (key // self.net.groups[group].n, key % self.net.groups[group].n)
-        return result
+            place[on] = self._place_base + places
+        return assemble(speed, place, np.where(fresh, k, -1), steps % c.sensory_period, self._rules_ptr,
+                        self._rules, enc_ptr, enc_ids, self._pulse_steps - t0, self._pulse_ptr,
+                        self._pulse_gids)  # fmt: skip
+
+    def block(self, t0: int, n: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """gids_block per input group: (step offsets, neuron ids), sorted by step, then id; only the groups
+        with spikes."""
+        ptr, gids = self.gids_block(t0, n)
+        offs = np.repeat(np.arange(n), np.diff(ptr))
+        out = {}
+        for name in self._driven:
+            grp = self.net.groups[name]
+            m = (gids >= grp.base) & (gids < grp.base + grp.n)
+            if m.any():
+                out[name] = (offs[m], gids[m] - grp.base)
+        return out
 
     def spikes_at(self, t: int) -> dict[str, np.ndarray]:
         """Input-group neuron ids that fire at step t (a block of one step)."""
         return {group: ids for group, (_, ids) in self.block(t, 1).items()}
-
-    def gids_block(self, t0: int, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """The block as gids: (ptr (n+1,), gids sorted within each step)."""
-        offs, gids = [], []
-        for group, (o, ids) in self.block(t0, n).items():
-            offs.append(o)
-            gids.append(self.net.groups[group].gids(None, ids))
-        if not offs:
-            return np.zeros(n + 1, np.int64), np.zeros(0, np.int64)
-        o, gg = np.concatenate(offs), np.concatenate(gids)
-        order = np.lexsort((gg, o))
-        ptr = np.zeros(n + 1, np.int64)
-        np.cumsum(np.bincount(o, minlength=n), out=ptr[1:])
-        return ptr, gg[order]
 
     def gids_at(self, t: int) -> np.ndarray:
         return self.gids_block(t, 1)[1]
