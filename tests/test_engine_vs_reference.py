@@ -114,3 +114,35 @@ def test_fused_blocks_match_reference(seed, every):
     d = result["in:spikes"]
     exp = sorted((int(t), int(i)) for t, i in zip(*sched.spikes["in"], strict=True) if t <= steps)
     assert sorted(set(exp)) == list(zip(d.spike_steps.tolist(), d.spike_ids.tolist(), strict=True))
+
+
+@pytest.mark.parametrize("t_epoch", [1, 2, 4])
+@pytest.mark.parametrize("rounding", ["floor", "stochastic"])
+def test_terms_that_a_factor_zeroes_match_the_reference(t_epoch, rounding):
+    """Rule terms with x0, y0 or u_k as a factor as well as a dependency: a term whose factor is 0 adds 0,
+    and the kernel skips a synapse none of whose terms is reached (kernel._reached). Pre and post neurons
+    fire at unrelated random steps over many epochs, so every combination of x0, y0 and u_k occurs."""
+    from neuromesh.inputs import SpikeSchedule
+    from neuromesh.model.compartment import Compartment
+    from neuromesh.network import Learning, Network, Trace
+
+    rng = np.random.default_rng(t_epoch)
+    net = Network(seed=t_epoch)
+    net.input("pre", 5)
+    net.input("drive", 4)
+    net.group("post", 4, Compartment(du=4096, dv=4096, vth=10))
+    net.connect("drive", "post", w=100, kind="one_to_one")
+    rule = "dw = 2^-5*x1*y0*u1 + 2^-4*x2*y0*x0 - 2^-4*u2*y1*x0 - 2^-8*u3*w"
+    lrn = Learning(dw=rule, t_epoch=t_epoch, x1=Trace(40, 0, 4.0), x2=Trace(60, 50, 8.0), y1=Trace(50, 20, 6.0),
+                   rounding=rounding)  # fmt: skip
+    net.connect("pre", "post", w=rng.integers(0, 200, (5, 4)), kind="dense", learning=lrn, name="plastic")
+    probe_everything(net)
+    steps = 400
+    sched = SpikeSchedule()
+    for group, n, rate in (("pre", 5, 0.08), ("drive", 4, 0.05)):
+        t, i = np.nonzero(rng.random((steps, n)) < rate)
+        sched.add(net, group, t + 1, i)
+    r = run_local(net, steps, schedule=sched)
+    w = r["plastic:w"].values
+    assert len(np.unique(w[-1])) > 5 and (w[-1] != w[0]).any()  # the weights did learn
+    assert_matches_reference(net, sched, steps, r)
