@@ -120,8 +120,7 @@ class BatchRecorder:
     def _reset(self, t1: int | None) -> None:
         self._t0 = None if t1 is None else t1 + 1
         self._flush_at = math.inf if t1 is None else t1 + self.options.flush_steps
-        self._fired: list[np.ndarray] = []
-        self._fired_t: list[int] = []
+        self._fired: list[tuple[np.ndarray, np.ndarray]] = []  # pieces of (steps, local ids), in step order
         self._series: dict[int, list] = {pi: [] for pi, *_ in self.state_probes + self.weight_probes}
         self._counters: list[tuple] = []
         self._deadline = time.monotonic() + self.options.flush_s
@@ -136,8 +135,7 @@ class BatchRecorder:
         if self.spike_probes:
             n = b.n_spk
             if n:
-                self._fired.append(b.spk_buf[:n].copy())
-                self._fired_t.append(t)
+                self._fired.append((np.full(n, t, np.int64), b.spk_buf[:n].copy()))
         if self._has_series:
             self._record_series(b, t)
         if self.counter_every and t % self.counter_every == 0:
@@ -164,10 +162,9 @@ class BatchRecorder:
         t_first, t_last = t0 + self.offset, t0 + k - 1 + self.offset
         if self._t0 is None:
             self._t0, self._flush_at = t_first, t_first + self.options.flush_steps - 1
-        if self.spike_probes:
-            for s in np.nonzero(np.diff(ptr[: k + 1]))[0].tolist():
-                self._fired.append(ids[ptr[s] : ptr[s + 1]].copy())
-                self._fired_t.append(t_first + s)
+        if self.spike_probes and ptr[k] > ptr[0]:  # the block's spikes as one piece
+            steps = t_first + np.repeat(np.arange(k, dtype=np.int64), np.diff(ptr[: k + 1]))
+            self._fired.append((steps, ids[ptr[0] : ptr[k]].copy()))
         if self._has_series:
             self._record_series(self.batch, t_last)
         if self.counter_every and t_last % self.counter_every == 0:
@@ -214,9 +211,8 @@ class BatchRecorder:
     def _sorted_spikes(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         if not self._fired:
             return {}
-        fired = np.concatenate(self._fired)
-        counts = np.fromiter(map(len, self._fired), np.int64, len(self._fired))
-        steps = np.repeat(np.array(self._fired_t, np.int64), counts)
+        steps = np.concatenate([s for s, _ in self._fired])
+        fired = np.concatenate([i for _, i in self._fired])
         out = {}
         for pi, to_id in self.spike_probes:  # kept as narrow ints: a long run holds every spike until it ends
             ids = to_id[fired]
