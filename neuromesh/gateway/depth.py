@@ -57,14 +57,17 @@ class DepthBins:
         return j
 
     def levels(self, scan: np.ndarray, bearings: np.ndarray) -> np.ndarray:
-        """Level per bin for one scan (see module docstring)."""
+        """Level per bin for one scan, or per row of a stack of scans (see module docstring)."""
         scan = np.asarray(scan, dtype=float)
         j = self.bin_of_ray(bearings)
-        nearest = np.full(self.n_bins, np.inf)
-        has_ray = np.zeros(self.n_bins, dtype=bool)
-        ok = (j >= 0) & ~np.isnan(scan)
-        np.minimum.at(nearest, j[ok], scan[ok])
-        has_ray[j[ok]] = True
+        inside = np.nonzero(j >= 0)[0]
+        inside = inside[np.argsort(j[inside], kind="stable")]  # the binned rays, bin by bin
+        bins, first = np.unique(j[inside], return_index=True)
+        nearest = np.full(scan.shape[:-1] + (self.n_bins,), np.nan)
+        if len(inside):  # the nearest non-NaN ray of each bin (fmin skips NaN; all NaN: no data)
+            nearest[..., bins] = np.fmin.reduceat(scan[..., inside], first, axis=-1)
+        has_ray = ~np.isnan(nearest)
+        nearest[~has_ray] = np.inf
         edges = np.asarray(self.level_edges)
         lev = np.searchsorted(edges, nearest, side="right") - 1  # edges[l] <= d < edges[l+1] -> l
         lev = np.minimum(lev, self.n_levels)  # beyond the last edge (incl. +inf) -> free

@@ -197,15 +197,25 @@ class SensorGateway:
         return True
 
     def _scan_ok(self, i: int) -> bool:
-        self._encoded[i] = level_neurons(self.levels_of(self.rec.scans[i]), self.bins.n_levels)
+        self._check_length(self.rec.scans[i])
         return True
 
-    def levels_of(self, scan: np.ndarray) -> np.ndarray:
-        """Validate one scan (policy above) and discretise it."""
-        scan = np.asarray(scan, dtype=np.float64)
-        if self.rec.ray_bearings is None or scan.shape != self.rec.ray_bearings.shape:
+    def _check_length(self, scan) -> None:
+        if self.rec.ray_bearings is None or np.shape(scan)[-1:] != self.rec.ray_bearings.shape:
             n = 0 if self.rec.ray_bearings is None else self.rec.ray_bearings.size
-            raise GatewayInputError(f"gateway: scan has {scan.size} rays, the camera has {n} bearings")
+            raise GatewayInputError(f"gateway: scan has {np.shape(scan)[-1]} rays, the camera has {n} bearings")
+
+    def _encode(self, scans: list[int]) -> None:
+        """The sensory and inverse neurons of the scans ``scans`` (indices), discretised together: one scan
+        at a time cost ~100 us of small numpy calls, most of the gateway's time in a free-running run."""
+        levels = self.levels_of(np.stack([np.asarray(self.rec.scans[i], np.float64) for i in scans]))
+        for i, lev in zip(scans, levels, strict=True):
+            self._encoded[i] = level_neurons(lev, self.bins.n_levels)
+
+    def levels_of(self, scan: np.ndarray) -> np.ndarray:
+        """Validate a scan (policy above), or a stack of scans (one a row), and discretise it."""
+        scan = np.asarray(scan, dtype=np.float64)
+        self._check_length(scan)
         nan = np.isnan(scan)
         invalid = ~nan & ((scan < self.rec.range_min) | (scan == -np.inf))
         far = ~nan & ~invalid & (scan > self.rec.range_max)
@@ -244,6 +254,9 @@ class SensorGateway:
         # depth -> sensory / inverse neurons at their phases, from the held scan
         self._encoded = {i: e for i, e in self._encoded.items() if i == self._scan.current}  # older ones are done
         stamps, idx = self._scan.take(now[-1], self._scan_ok)
+        new = [i for i in idx.tolist() if i not in self._encoded]
+        if new:
+            self._encode(new)
         k, fresh = _Stream.held(stamps, now, c.scan_timeout)
         self.counters["scan_stale_steps"] += int((~fresh).sum())
         encoded = [a for i in idx.tolist() for a in self._encoded[i]]  # slot j: (sensory, inverse) of idx[j]
