@@ -10,6 +10,8 @@ import sys
 import threading
 import time
 
+import numpy as np
+
 from neuromesh import trace
 
 
@@ -68,3 +70,39 @@ def test_a_second_ctrl_c_aborts_in_one_line(tmp_path):
     assert rc == 130 and "Traceback" not in text and text.rstrip().endswith("neuromesh slam: interrupted"), text
     tr = trace.open(out)  # closed on the way out, stopped or interrupted depending on where the second one hit
     assert tr.status in ("stopped", "failed") and all(f.closed for f in tr.files)
+
+
+def test_ctrl_c_on_a_mesh_keeps_what_every_worker_ran(tmp_path):
+    """Ctrl-C in a terminal reaches the launcher and its workers (one process group): the launcher aborts
+    the mesh, every worker reports what it completed, and the run is scored and written up to the last
+    step they all completed, as in one process."""
+    out = tmp_path / "mesh"
+    cmd = [sys.executable, "-c", "import sys; from neuromesh.cli import main; sys.exit(main())", "slam",
+           "--duration", "40", "--workers", "2", "--trace", "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    err, stepping = [], threading.Event()
+
+    def read():
+        while ch := proc.stderr.read(1):
+            err.append(ch)
+            if "".join(err).count("steps/s") >= 2:
+                stepping.set()
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        assert stepping.wait(180), "".join(err)
+        os.killpg(proc.pid, signal.SIGINT)
+        assert proc.wait(120) == 0, "".join(err)[-2000:]
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    reader.join(10)
+    text = "".join(err)
+    assert "Traceback" not in text and "stopped early (Ctrl-C)" in text, text[-2000:]
+    m = json.loads((out / "metrics.json").read_text())
+    assert 500 <= m["steps"] < 40_000 and np.isfinite(m["heading_error_mean_deg"])
+    assert (out / "heading.png").exists() and (out / "raster.png").exists()
+    tr = trace.open(out)  # the mesh's record: aborted at the launcher, complete up to where every worker got
+    assert tr.status == "failed" and "interrupted by SIGINT" in tr.manifest["error"]
+    assert tr.end_step >= m["steps"] and all(f.closed for f in tr.files)

@@ -112,7 +112,9 @@ def run_slam(
     (paced by the wall clock with ``realtime``). ``threads``: how many threads step the network in one
     process (default: the machine's cores), or in each worker process (default 1); the spikes do not
     depend on it. ``stop``: in one process, a request (e.g. Ctrl-C on a live run) ends the run early and
-    it is decoded up to there.
+    it is decoded up to there. On a mesh the launcher handles Ctrl-C itself (the workers are aborted and
+    report what they ran); given ``stop``, such a run is decoded up to the last step every worker
+    completed (``stop.at``) instead of raising MeshError.
     """
     environment = None if env is None else load_environment(env)
     if live is not None:
@@ -164,23 +166,29 @@ def run_slam(
         warm_up(net, threads, lambda m: GatewaySource(m, net.n_gids, spec.gateway(net, recording)))
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     if workers > 1 or gateway_process:
-        if live is not None or stop is not None:
-            raise ValueError("a live run, or one that may stop early, uses one process; use workers=1")
+        if live is not None:
+            raise ValueError("a live run uses one process; use workers=1")
         if realtime and not gateway_process:
             raise ValueError("realtime on worker processes needs gateway_process=True: the gateway's process "
                              "paces the mesh (the shipped schedule of a plain mesh run has no clock)")  # fmt: skip
-        from neuromesh.runtime.launcher import run_processes
+        from neuromesh.runtime.launcher import MeshError, run_processes
 
-        if gateway_process:
-            with tempfile.TemporaryDirectory(prefix="neuromesh-gateway-") as tmp:
-                recording.save(Path(tmp) / "recording.npz")
-                spec = replace(spec, recording=str(Path(tmp) / "recording.npz"))
-                result = run_processes(net, steps, workers=workers, source=FACTORY, gateway_worker=True,
-                                       env=spec.to_env(), out_dir=trace_dir, on_step=on_step,
-                                       threads=threads or 1)  # fmt: skip
-        else:
-            result = run_processes(net, steps, workers=workers, schedule=_schedule(net, gateway, steps),
-                                   out_dir=trace_dir, on_step=on_step, threads=threads or 1)  # fmt: skip
+        try:
+            if gateway_process:
+                with tempfile.TemporaryDirectory(prefix="neuromesh-gateway-") as tmp:
+                    recording.save(Path(tmp) / "recording.npz")
+                    spec = replace(spec, recording=str(Path(tmp) / "recording.npz"))
+                    result = run_processes(net, steps, workers=workers, source=FACTORY, gateway_worker=True,
+                                           env=spec.to_env(), out_dir=trace_dir, on_step=on_step,
+                                           threads=threads or 1)  # fmt: skip
+            else:
+                result = run_processes(net, steps, workers=workers, schedule=_schedule(net, gateway, steps),
+                                       out_dir=trace_dir, on_step=on_step, threads=threads or 1)  # fmt: skip
+        except MeshError as e:  # Ctrl-C at the launcher, every worker reported: stopped early, if asked to
+            if stop is None or not e.result.interrupted or e.result.steps * p.dt < window_s:
+                raise
+            result = e.result
+            stop.at = result.steps
     else:
         kw = {"trace_dir": trace_dir} if trace_dir is not None else {}
         result = run_local(net, steps, source=lambda m: GatewaySource(m, net.n_gids, gateway, realtime=spec.realtime),

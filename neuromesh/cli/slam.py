@@ -122,9 +122,11 @@ def run(args: argparse.Namespace) -> int:
         print("  loading the compiled kernels (the first run after an install compiles them: under a minute)",
               file=sys.stderr, flush=True)  # fmt: skip
     one_process = args.workers == 1 and not args.gateway_process
-    stop = EarlyStop() if one_process else None  # on a mesh, Ctrl-C aborts (the launcher's signal handling)
+    # Ctrl-C ends the run early, scored up to there: in one process at a step every actor reaches; on a mesh
+    # the launcher's own handling aborts the workers, and what every one of them completed is kept
+    stop = EarlyStop()
     try:
-        with ctrl_c_stops(stop, "neuromesh slam") if stop is not None else contextlib.nullcontext():
+        with ctrl_c_stops(stop, "neuromesh slam") if one_process else contextlib.nullcontext():
             run_ = run_slam(env, args.seed, duration, sim=sim, visual=not args.no_visual, record_all=True,
                             recording=recording, trace_dir=args.out if args.trace else None, on_step=progress,
                             workers=args.workers, gateway_process=args.gateway_process, realtime=args.realtime,
@@ -155,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
           file=sys.stderr)  # fmt: skip
     if args.realtime:
         print(f"  {lag_line(m['gateway'])}", file=sys.stderr)
-    if stop is not None and stop.at is not None:
+    if stop.at is not None:
         print(f"  stopped early (Ctrl-C): {m['steps']} of {steps_hint} steps ran and were scored", file=sys.stderr)
     print(f"  wrote {args.out / 'metrics.json'} and {', '.join(p.name for p in paths)}", file=sys.stderr)
     return 0

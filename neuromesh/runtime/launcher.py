@@ -75,6 +75,10 @@ class MeshResult(RunResult):
     workers: list[dict] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)
     endpoints: dict = field(default_factory=dict)
+    # the launcher was interrupted (Ctrl-C, SIGTERM) and every worker still reported: the probes are whole up
+    # to ``steps``, so a caller may keep the run as stopped early (each worker's counters are up to its own
+    # last step, at most a step or two past ``steps``)
+    interrupted: bool = False
 
     @property
     def ok(self) -> bool:
@@ -148,6 +152,7 @@ class Launcher:
             raise ValueError("a gateway worker needs at least one worker for the cores")
         # with a gateway worker, worker ``workers`` (one more process) runs the input source alone
         self.net, self.steps, self.n = net, steps, workers + int(gateway_worker)
+        self.interrupted = False  # by a signal at the launcher (MeshResult.interrupted)
         self.source_worker = workers if gateway_worker else 0
         self.run_id = keys.check_run_id(run_id or new_run_id())
         self.limits = limits or CoreLimits()
@@ -346,6 +351,7 @@ class Launcher:
                 if self.on_step is not None and ev[1].isdigit() and len(ev[1]) < 20:  # anything else: ignored
                     self.on_step(min(int(ev[1]), self.steps))
             elif ev is not None and ev[0] == "signal":
+                self.interrupted = True
                 fail(f"interrupted by {ev[1]} at the launcher")
             elif ev is not None and ev[0] == "member":
                 who, present = ev[1], ev[2]
@@ -384,6 +390,7 @@ class Launcher:
             merged, counters, done, max((s.get("wall_s", 0.0) for s in stats), default=0.0), self.mapping, self.plan,
             sum(r.synapse_bytes for r in results.values()), run_id=self.run_id, placement=self.placement,
             workers=stats, errors=errors, endpoints={"launcher": self.endpoint, **self.worker_endpoints},
+            interrupted=self.interrupted and len(results) == self.n,
         )  # fmt: skip
         if self.out_dir is not None and self.manifest is not None:
             self._write_remote_traces(results, done)
