@@ -15,7 +15,7 @@ RULES = [
     "dw = 3*2^-3*y1*x0 - 2^-2*x1*y0",
     "dw = 2^-1*x1*y1*y0 - 2^-5*u0*(w + 2)",
     "dw = 2^-2*sgn(w - 40)*x0 + 2^-3*x2*y0",
-    "dw = 2^-3*x1*y0*u1 + 2^-4*x2*y0*x0 - 2^-6*u2*y1*x0",  # dependencies that are factors too (kernel._reached)
+    "dw = 2^-3*x1*y0*u1 + 2^-4*x2*y0*x0 - 2^-6*u2*y1*x0",  # dependencies that are factors too
 ]
 
 

@@ -119,9 +119,10 @@ def test_fused_blocks_match_reference(seed, every):
 @pytest.mark.parametrize("t_epoch", [1, 2, 4])
 @pytest.mark.parametrize("rounding", ["floor", "stochastic"])
 def test_terms_that_a_factor_zeroes_match_the_reference(t_epoch, rounding):
-    """Rule terms with x0, y0 or u_k as a factor as well as a dependency: a term whose factor is 0 adds 0,
-    and the kernel skips a synapse none of whose terms is reached (kernel._reached). Pre and post neurons
-    fire at unrelated random steps over many epochs, so every combination of x0, y0 and u_k occurs."""
+    """Rule terms with x0, y0 or u_k as a factor as well as a dependency (a factor that is 0 zeroes its term)
+    and a weight decay under u_3, whose epochs reach every synapse, between which only those whose pre or
+    post neuron fired are. Pre and post neurons fire at unrelated random steps over many epochs, so every
+    combination of x0, y0 and u_k occurs."""
     from neuromesh.inputs import SpikeSchedule
     from neuromesh.model.compartment import Compartment
     from neuromesh.network import Learning, Network, Trace

@@ -772,28 +772,6 @@ def _u_due(table, r0, r1, ep):
 
 
 @njit(cache=True, inline="always")
-def _reached(table, r0, r1, ep, xsl, ysl, x0, y0):
-    """Some row r0..r1 can add to a synapse this epoch: its dependency is 1 (its x0, its y0, or its u_k due
-    at ``ep``) and none of its x0, y0 or u_k factors is 0. A row with such a zero adds
-    exactly 0 (_accumulate multiplies by it), so with none reached a synapse's every target sum is its old
-    value. In SLAM every term has a y0 or a u_9: the place cell's x0 reached all its synapses every cycle."""
-    for r in range(r0, r1):
-        dep = table[r, 0]
-        if (x0[xsl] if dep == 1 else (y0[ysl] if dep == 2 else _uk(ep, table[r, 1]))) == 0:
-            continue
-        live = True
-        for f in range(4):  # x0 and y0 take no offset; a u_k factor's k is its const
-            vc = table[r, 4 + 3 * f]
-            if vc == 11:
-                live = live and _uk(ep, table[r, 5 + 3 * f]) != 0
-            elif vc == 9 or vc == 10:
-                live = live and (x0[xsl] if vc == 9 else y0[ysl]) != 0
-        if live:
-            return True
-    return False
-
-
-@njit(cache=True, inline="always")
 def _settled(w, log2_step, lo, hi):
     """``_requantize`` leaves w as it is: a multiple of the step (so no draw either) within the bounds. A
     delay (step 1, 0..62) and a tag (step 1, -255..255) always are."""
@@ -840,8 +818,8 @@ def learn_epoch(
     targets read the values from before this epoch's update. Every synapse of a due spec counts as one
     update on its target's core (``n_plastic[spec, core]`` of them). A synapse that no rule term reaches
     this epoch keeps its values: none of its spec's terms depends on u_k due now (``by_u``, scratch), on
-    an x0 it has (``on_x0[spec]``: some term does) or on a y0 it has, or none of those terms has all its
-    x0, y0 and u_k factors 1 (_reached). That is the common case when the epoch is one step.
+    an x0 it has (``on_x0[spec]``: some term does) or on a y0 it has. That is the common case when the
+    epoch is one step.
     """
     for sp in range(due.shape[0]):
         if due[sp]:
@@ -856,13 +834,12 @@ def learn_epoch(
         xsl = ls_x[j]
         ysl = ls_y[j]
         w0 = np.int64(s_w[s])
-        te = epoch[sp]
-        ep = t // te
-        maybe = by_u[sp] or (on_x0[sp] and x0[xsl] != 0) or (on_y0[sp] and y0[ysl] != 0)
-        if not (maybe and _reached(rules, rule_ptr[sp, 0], rule_ptr[sp, 3], ep, xsl, ysl, x0, y0)) and (
+        if not (by_u[sp] or (on_x0[sp] and x0[xsl] != 0) or (on_y0[sp] and y0[ysl] != 0)) and (
             rule_ptr[sp, 0] == rule_ptr[sp, 1] or _settled(w0, wq[sp, 0], wq[sp, 1], wq[sp, 2])
         ):
             continue
+        te = epoch[sp]
+        ep = t // te
         d0 = np.int64(s_delay[s])
         g0 = np.int64(s_tag[s]) if s_tag.shape[0] else np.int64(0)
         for tgt in range(3):
