@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from nets.slam.run import GROUPS, run_slam
 from neuromesh.core.batch import CoreBatch
-from neuromesh.flat import flatten
+from neuromesh.flat import P, flatten
 from neuromesh.inputs import SpikeSchedule
 from neuromesh.mapping import CoreLimits, map_network
 from neuromesh.model.compartment import Compartment
@@ -82,9 +82,13 @@ def test_cuts_are_exactly_the_boundaries_no_tree_crosses(seed):
     flat = flatten(net)
     mapping = map_network(flat)
     b = CoreBatch(flat, mapping, range(mapping.n_cores))
-    child = np.nonzero(b.parent >= 0)[0]
+    parent = np.full(len(b.gids), -1)
+    for row in (P["child_a"], P["child_b"]):
+        kid = flat.params[row, b.gids]
+        parent[b.lut[kid[kid >= 0]]] = np.nonzero(kid >= 0)[0]
+    child = np.nonzero(parent >= 0)[0]
     words = (len(b.gids) + 63) // 64
-    crossed = [bool(((child < 64 * w) & (b.parent[child] >= 64 * w)).any()) for w in range(1, words)]
+    crossed = [bool(((child < 64 * w) & (parent[child] >= 64 * w)).any()) for w in range(1, words)]
     assert any(crossed) and not all(crossed)
     assert b._cuts.tolist() == [w for w, c in zip(range(1, words), crossed, strict=True) if not c]
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numba import get_num_threads
 
 from ..arrays import unique
 from ..flat import Flat, P
@@ -33,6 +34,7 @@ from ..model.dendrite import AND
 from ..packet import Packet, PacketError
 from . import kernel as K
 from .outbox import Outbox
+from .sync import SYNC_LEN
 
 _EMPTY = np.zeros(0, np.int64)
 # compartments a part needs to be worth a thread: a parallel region costs a few us a step (2.3 us empty on
@@ -90,19 +92,13 @@ class CoreBatch:
         for row in (P["child_a"], P["child_b"]):
             has = prm[row] >= 0
             prm[row, has] = lut[prm[row, has]]
-        # (n, rows): one compartment's parameters are adjacent; int32 (every field fits) halves the lines read
-        self.prm = np.ascontiguousarray(prm.T, dtype=np.int32)
-        # the compact config of the fast paths (kernel.C_*): point neurons, leaves, and the rest (_general)
+        # which path of the kernel updates each compartment (kernel.C_*): point neurons, leaves, and the rest
         general = (prm[P["child_a"]] >= 0) | (prm[P["is_root"]] == 0) | (prm[P["noise_target"]] != 0)
         leaf = (prm[P["child_a"]] < 0) & (prm[P["is_root"]] == 0) & (prm[P["noise_target"]] == 0)
         leaf &= prm[P["join_op"]] != AND  # an AND without children never spikes: _general knows that
         leaf_kind = np.where(prm[P["thr_mode"]] == THR_PASS_V, K.C_LEAF_PASS,
                              np.where(prm[P["stack_out"]] == STACK_V, K.C_LEAF_V, K.C_LEAF_U))  # fmt: skip
         path = np.where(leaf, leaf_kind, np.where(general, K.C_TREE, K.C_POINT))
-        self.cfg = np.ascontiguousarray(
-            np.stack([prm[P[k]] for k in ("du", "dv", "vth", "bias", "refract", "vmin", "vmax")] + [path], 1),
-            dtype=np.int32,
-        )
         sizes = [len(mapping.cores_gids[c]) for c in cores]
         self.core_ptr = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
         # the kernel does not visit a compartment that rests in one step to return it to rest (rests_in_one_step),
@@ -111,13 +107,14 @@ class CoreBatch:
         # noisy and biased compartments may change every step; the others only when live or poked
         always = ((prm[P["noise_target"]] != 0) | (prm[P["bias"]] != 0)) & ~rests
         self.live = np.where(always, K.LIVE_ALWAYS, K.LIVE_NO).astype(np.int8)
-        self.parent = np.full(n, -1, np.int64)
+        parent = np.full(n, -1, np.int64)
         for row in (P["child_a"], P["child_b"]):
             has = prm[row] >= 0
-            self.parent[prm[row, has]] = np.nonzero(has)[0]
-        child = np.nonzero(self.parent >= 0)[0]
-        if (self.parent[child] <= child).any():  # the kernel's scan relies on it (the mapper's step order)
+            parent[prm[row, has]] = np.nonzero(has)[0]
+        child = np.nonzero(parent >= 0)[0]
+        if (parent[child] <= child).any():  # the kernel's scan relies on it (the mapper's step order)
             raise AssertionError("batch: a parent compartment precedes its child in step order")
+        self.kind, self.ptab = prototypes(prm, path, parent)
 
         # input-axon space of the batch: the cores' axon tables back to back
         n_ax = np.array([len(mapping.in_axons[c]) for c in cores], np.int64)
@@ -248,11 +245,12 @@ class CoreBatch:
         self.counters = np.zeros((len(cores), K.N_COUNTERS), np.int64)
         self._learning = L = _LearningState(flat, self, syn, src) if flat.learning and len(syn) else None
         self._block_learning = (L.lt_args, L.le_args, L.epoch, L.due) if L else _NO_LEARNING
-        self._ext = np.zeros(len(self.loop_src), np.int64)  # the sources delivered at a step (for learning)
+        self._ext = np.zeros(2 * len(self.loop_src), np.int64)  # the sources delivered at a step (for learning)
+        self._sync = np.zeros(SYNC_LEN, np.int64)  # kernel.run_block's scratch (core/sync.py)
         # where the batch may be cut into parts: word boundaries that no dendritic tree crosses
         cross = np.zeros(n + 2, np.int64)
         np.add.at(cross, child + 1, 1)  # a child i and its parent j > i: boundaries i+1 .. j are crossed
-        np.add.at(cross, self.parent[child] + 1, -1)
+        np.add.at(cross, parent[child] + 1, -1)
         words = np.arange(1, (n + 63) // 64)
         self._cuts = words[np.cumsum(cross)[64 * words] == 0]
         self.set_parts(threads)
@@ -299,7 +297,7 @@ class CoreBatch:
         """step()'s arguments after (t, seed, axons, n_axons), in kernel.step's order (run_block indexes it)."""
         self._step_args = (
             self.loop_src, self.loop_n, self._starts, self.ax_start, self.part_ptr, self.s_post, self.s_wact,
-            self.s_delay, self.cfg, self.prm, self.gids, self.live, self.parent, self.core_ptr, self.u, self.v,
+            self.s_delay, self.kind, self.ptab, self.gids, self.live, self.core_ptr, self.u, self.v,
             self.ref, self.Q, self.val, self.spk, self.spk_buf, self.fired_t, self.counters, self.cx_core,
             self.soma_src, self.out_ptr, self.out_slot, self.out_axon, self.slot_ptr, self.out_buf, self.route_cost,
             self.visit, self.qmask, self.pokem, self.lazym, self.pendm, self.wcore, self._ax_cnt, self._src_ax_ptr,
@@ -321,7 +319,7 @@ class CoreBatch:
             self._port_src[found] = ids[k[found]]
         self.loop_src = np.zeros(len(self.loop_src) + len(source_gids), np.int64)  # own somas + the ports
         self._pack()
-        self._ext = np.zeros(len(self.loop_src), np.int64)
+        self._ext = np.zeros(2 * len(self.loop_src), np.int64)  # two buffers (kernel.run_block)
         return True
 
     def run_block(self, t0: int, n: int, in_ptr: np.ndarray, in_src: np.ndarray, spk_ptr: np.ndarray,
@@ -329,7 +327,8 @@ class CoreBatch:
         """Steps t0 .. t0+n-1 with the bound source's inputs; see kernel.run_block. Returns steps done."""
         lt, le, epoch, due = self._block_learning
         k = K.run_block(t0, n, self.seed, in_ptr, in_src, self._port_src, self._ext, self._step_args,
-                        self._learning is not None, lt, le, epoch, due, spk_ptr, spk_out)  # fmt: skip
+                        self._learning is not None, lt, le, epoch, due, spk_ptr, spk_out, self._sync,
+                        get_num_threads())  # fmt: skip
         self.n_spk = int(spk_ptr[k] - spk_ptr[k - 1]) if k else self.n_spk
         return k
 
@@ -391,7 +390,7 @@ class CoreBatch:
             self.n_spk = K.step(t, self.seed, axons, n, *self._step_args)
         else:
             if n + len(self.loop_src) > len(self._ext):
-                self._ext = np.zeros(2 * n + len(self.loop_src), np.int64)
+                self._ext = np.zeros(2 * (n + len(self.loop_src)), np.int64)
             lt, le, epoch, due = self._block_learning
             self.n_spk = K.step_learn(t, self.seed, axons, n, self._step_args, self._ax_src, self._ext, lt, le, epoch,
                                       due)  # fmt: skip
@@ -404,7 +403,7 @@ class CoreBatch:
         u = 0, v = its bias clipped to [vmin, vmax] (rests_in_one_step)."""
         w = local >> 6
         stale = ((self.lazym[w, 0] & ~self.pendm[w]) >> (local & 63).astype(np.uint64)) & np.uint64(1)
-        c = self.cfg[local]
+        c = self.ptab[self.kind[local]]
         rest = np.clip(c[:, K.C_BIAS], c[:, K.C_VMIN], c[:, K.C_VMAX]) if var == "v" else 0
         return np.where(stale == 1, rest, getattr(self, var)[local])
 
@@ -512,6 +511,28 @@ class _LearningState:
                 self.x0, self.tx, self.y0, self.ty, self.xhist, self.yhist, self.x_spec, self.y_spec, self.epoch,
                 self.stoch, self.rule_ptr, self.rules, self.wq, b.counters, self.n_plastic, self.on_x0, self.on_y0,
                 self.by_u)  # fmt: skip
+
+
+def prototypes(prm: np.ndarray, path: np.ndarray, parent: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's compartment profiles: (``kind``, ``ptab``) with ``ptab[kind[i]]`` compartment i's row
+    (columns kernel.C_*) of its parameters (columns of ``prm``, rows as ``flat.P``, children as batch
+    indices), its kernel path, and the offsets from it to its children and its parent (0: none). Every
+    neuron of a group gives the same rows, so SLAM's 22k compartments have 27 profiles: the kernel reads
+    its config from a table in L1 instead of two cache lines a compartment (one int32 each now)."""
+    n = prm.shape[1]
+    idx = np.arange(n)
+    g = lambda k: prm[P[k]]  # noqa: E731
+    rel = lambda x: np.where(x >= 0, x - idx, 0)  # noqa: E731
+    cols = {K.C_DU: g("du"), K.C_DV: g("dv"), K.C_VTH: g("vth"), K.C_BIAS: g("bias"), K.C_REF: g("refract"),
+            K.C_VMIN: g("vmin"), K.C_VMAX: g("vmax"), K.C_GENERAL: path, K.C_THR: g("thr_mode"),
+            K.C_STACK: g("stack_out"), K.C_NT: g("noise_target"), K.C_NE: g("noise_exp"), K.C_NO: g("noise_off"),
+            K.C_JOIN: g("join_op"), K.C_ROOT: g("is_root"), K.C_DA: rel(g("child_a")), K.C_DB: rel(g("child_b")),
+            K.C_DP: rel(parent)}  # fmt: skip
+    rows = np.zeros((n, K.N_PROTO_COLS), np.int64)
+    for c, x in cols.items():
+        rows[:, c] = x
+    table, kind = np.unique(rows, axis=0, return_inverse=True)
+    return kind.reshape(-1).astype(np.int32), np.ascontiguousarray(table, dtype=np.int32)
 
 
 def rests_in_one_step(prm: np.ndarray) -> np.ndarray:

@@ -22,11 +22,11 @@ import numpy as np
 from numba import get_num_threads, njit, prange
 from numba.cpython.unsafe.numbers import trailing_zeros
 
-from ..flat import P
 from ..model import fixedpoint as fx
 from ..model import rng
 from ..model.compartment import NOISE_U, NOISE_V, STACK_V, THR_PASS_V
 from ..model.dendrite import ADD, AND, BLOCK, MAX, MIN, OR, PASS
+from .sync import JOINED, barrier, join
 
 # per-core event counters (the energy model's inputs): somas fired, synaptic events delivered, active and
 # inactive compartment updates, plastic synapse updates, spike messages sent (one per spike and
@@ -37,18 +37,6 @@ N_COUNTERS = 8
 _decay, _wrap, _shift, _noise, _actual_weight = fx.decay, fx.wrap, fx.shift, fx.noise_value, fx.actual_weight
 _mix = rng.mix
 
-_DU, _DV, _VTH, _BIAS, _REF = P["du"], P["dv"], P["vth"], P["bias"], P["refract"]
-_VMIN, _VMAX, _THR, _STACK = P["vmin"], P["vmax"], P["thr_mode"], P["stack_out"]
-_NT, _NE, _NO, _JOIN, _CA, _CB, _ROOT = (
-    P["noise_target"],
-    P["noise_exp"],
-    P["noise_off"],
-    P["join_op"],
-    P["child_a"],
-    P["child_b"],
-    P["is_root"],
-)
-
 
 @njit(cache=True, inline="always")
 def _bits(seed, stream, gid, step, nbits):
@@ -56,10 +44,15 @@ def _bits(seed, stream, gid, step, nbits):
     return np.int64(z >> np.uint64(64 - nbits))
 
 
-# rows of the compact per-compartment config ``cfg`` (n, 8): what the fast paths of point neurons and
-# leaves read. C_GENERAL says which path: a point neuron, a leaf (pushing u, v, or v when it passes the
-# threshold), or any other tree member or noisy compartment (_general, on the full ``prm`` rows)
+# Compartments are configured by prototype, as Loihi's are (a compartment holds an index into its core's
+# profile table): ``kind[i]`` is compartment i's row of ``ptab``, whose columns are these. The tree is
+# part of the prototype, as offsets from the compartment to its children and parent (0: none), so a
+# network of 22k compartments has a few dozen rows, all in L1, and an update reads one int32 of config
+# instead of two cache lines. C_GENERAL says which path: a point neuron, a leaf (pushing u, v, or v when
+# it passes the threshold), or any other tree member or noisy compartment (_general).
 C_DU, C_DV, C_VTH, C_BIAS, C_REF, C_VMIN, C_VMAX, C_GENERAL = range(8)
+C_THR, C_STACK, C_NT, C_NE, C_NO, C_JOIN, C_ROOT, C_DA, C_DB, C_DP = range(8, 18)
+N_PROTO_COLS = 18
 C_POINT, C_TREE, C_LEAF_U, C_LEAF_V, C_LEAF_PASS = range(5)
 
 
@@ -257,8 +250,8 @@ def _part(t, seed, part, lo, hi, shared, cnt):
     spk_buf[lo:] (returns how many); ``cnt`` is the part's own counter table. ``shared``:
     the arrays all parts use (step's, one tuple: with 30 arguments or more CPython passes them as *args,
     which numba cannot inline)."""
-    (starts, n_axons, srcs, n_srcs, part_ptr, s_post, s_wact, s_delay, cfg, prm, gid, live, parent, core_ptr, u, v,
-     ref, Q, val, spk, spk_buf, fired_t, cx_core, visit, qmask, pokem, lazym, pendm, wcore) = shared  # fmt: skip
+    (starts, n_axons, srcs, n_srcs, part_ptr, s_post, s_wact, s_delay, kind, ptab, gid, live, core_ptr, u, v, ref,
+     Q, val, spk, spk_buf, fired_t, cx_core, visit, qmask, pokem, lazym, pendm, wcore) = shared  # fmt: skip
     _deliver(t, lo, hi, part, starts, n_axons, srcs, n_srcs, part_ptr, s_post, s_wact, s_delay, Q, qmask, cx_core,
              core_ptr)  # fmt: skip
     sl = t & (Q.shape[0] - 1)
@@ -288,9 +281,10 @@ def _part(t, seed, part, lo, hi, shared, cnt):
                 if pend & _bit(i):
                     act |= _bit(i)
                 continue
-            vi = min(max(q, cfg[i, C_VMIN]), cfg[i, C_VMAX])
-            theta = vi > cfg[i, C_VTH]
-            g = cfg[i, C_GENERAL]
+            k = kind[i]
+            vi = min(max(q, ptab[k, C_VMIN]), ptab[k, C_VMAX])
+            theta = vi > ptab[k, C_VTH]
+            g = ptab[k, C_GENERAL]
             if g == C_LEAF_PASS:
                 vl = vi if theta else 0
             else:
@@ -304,7 +298,7 @@ def _part(t, seed, part, lo, hi, shared, cnt):
             act |= _bit(i)
             keep |= _bit(i)  # u = q holds state: its return to rest is counted next step
             if vl != 0 or theta:
-                pk = parent[i]
+                pk = i + ptab[k, C_DP]
                 if pk >> 6 == wi:
                     m |= _bit(pk)
                     poked |= _bit(pk)
@@ -325,14 +319,15 @@ def _part(t, seed, part, lo, hi, shared, cnt):
                 spk[i] = False
                 act |= rest_act & _bit(i)
                 continue
-            g = cfg[i, C_GENERAL]
+            k = kind[i]
+            g = ptab[k, C_GENERAL]
             pk = -1  # the parent this update pokes
             f = 0
             if g >= C_LEAF_U:
                 # a leaf (dendrite without children or noise, no AND join): most of a tree's updates, on
                 # the compact config; the same arithmetic as _general with J = 0
                 ui, vi, ri = (0, 0, 0) if forgot else (u[i], v[i], ref[i])
-                if ui == 0 and vi == 0 and ri == 0 and q == 0 and cfg[i, C_BIAS] == 0:
+                if ui == 0 and vi == 0 and ri == 0 and q == 0 and ptab[k, C_BIAS] == 0:
                     val[i] = 0
                     spk[i] = False
                     if lv != LIVE_ALWAYS:
@@ -340,28 +335,28 @@ def _part(t, seed, part, lo, hi, shared, cnt):
                     else:
                         keep |= _bit(i)
                     continue
-                ui = _wrap(_decay(ui, cfg[i, C_DU]) + q, fx.U_BITS)
-                vi = min(max(_decay(vi, cfg[i, C_DV]) + ui + cfg[i, C_BIAS], cfg[i, C_VMIN]), cfg[i, C_VMAX])
+                ui = _wrap(_decay(ui, ptab[k, C_DU]) + q, fx.U_BITS)
+                vi = min(max(_decay(vi, ptab[k, C_DV]) + ui + ptab[k, C_BIAS], ptab[k, C_VMIN]), ptab[k, C_VMAX])
                 if ri > 0:
                     vi = 0
-                theta = vi > cfg[i, C_VTH]
+                theta = vi > ptab[k, C_VTH]
                 if g == C_LEAF_PASS:
                     vl = vi if theta else 0
                 else:
                     vl = vi if g == C_LEAF_V else ui
                     if theta:
                         vi = 0
-                        ri = cfg[i, C_REF]
+                        ri = ptab[k, C_REF]
                 ri = max(ri - 1, 0)
                 val[i] = vl
                 spk[i] = theta
                 if vl != 0 or theta:
-                    pk = parent[i]
+                    pk = i + ptab[k, C_DP]
             elif g == C_TREE:
-                a = prm[i, _CA]
-                b = prm[i, _CB]
-                has_a = a >= 0
-                has_b = b >= 0
+                a = i + ptab[k, C_DA]
+                b = i + ptab[k, C_DB]
+                has_a = a != i
+                has_b = b != i
                 va = vb = 0
                 sa = sb = False
                 if has_a:  # read once (the parent is its children's only reader), then cleared for the next step
@@ -370,20 +365,20 @@ def _part(t, seed, part, lo, hi, shared, cnt):
                 if has_b:
                     vb, sb = val[b], spk[b]
                     val[b], spk[b] = 0, False
-                nt = prm[i, _NT]
+                nt = ptab[k, C_NT]
                 r = 0
                 if nt != 0:
-                    r = _noise(_bits(seed, rng.STREAM_NOISE, gid[i], t, 8), prm[i, _NE], prm[i, _NO])
+                    r = _noise(_bits(seed, rng.STREAM_NOISE, gid[i], t, 8), ptab[k, C_NE], ptab[k, C_NO])
                 u0, v0, r0 = (0, 0, 0) if forgot else (u[i], v[i], ref[i])
                 ui, vi, ri, vl, sp, f = _general(
-                    u0, v0, r0, q, prm[i, _JOIN], has_a, has_b, va, vb, sa, sb, r, nt, prm[i, _DU],
-                    prm[i, _DV], prm[i, _BIAS], prm[i, _VTH], prm[i, _REF], prm[i, _VMIN], prm[i, _VMAX],
-                    prm[i, _THR], prm[i, _STACK], prm[i, _ROOT],
+                    u0, v0, r0, q, ptab[k, C_JOIN], has_a, has_b, va, vb, sa, sb, r, nt, ptab[k, C_DU],
+                    ptab[k, C_DV], ptab[k, C_BIAS], ptab[k, C_VTH], ptab[k, C_REF], ptab[k, C_VMIN], ptab[k, C_VMAX],
+                    ptab[k, C_THR], ptab[k, C_STACK], ptab[k, C_ROOT],
                 )  # fmt: skip
                 val[i] = vl
                 spk[i] = sp
-                if (vl != 0 or sp) and parent[i] >= 0:
-                    pk = parent[i]
+                if (vl != 0 or sp) and ptab[k, C_DP] != 0:
+                    pk = i + ptab[k, C_DP]
                 if f < 0:
                     if lv != LIVE_ALWAYS:
                         live[i] = LIVE_NO
@@ -392,8 +387,8 @@ def _part(t, seed, part, lo, hi, shared, cnt):
                     continue
             else:
                 u0, v0, r0 = (0, 0, 0) if forgot else (u[i], v[i], ref[i])
-                ui, vi, ri, f = _point(u0, v0, r0, q, cfg[i, C_DU], cfg[i, C_DV], cfg[i, C_BIAS],
-                                       cfg[i, C_VTH], cfg[i, C_REF], cfg[i, C_VMIN], cfg[i, C_VMAX])  # fmt: skip
+                ui, vi, ri, f = _point(u0, v0, r0, q, ptab[k, C_DU], ptab[k, C_DV], ptab[k, C_BIAS],
+                                       ptab[k, C_VTH], ptab[k, C_REF], ptab[k, C_VMIN], ptab[k, C_VMAX])  # fmt: skip
             u[i] = ui
             v[i] = vi
             ref[i] = ri
@@ -457,8 +452,8 @@ get_num_threads()
 
 @njit(cache=True)
 def step(
-    t, seed, axons, n_axons, loop_src, loop_n, starts, ax_start, part_ptr, s_post, s_wact, s_delay, cfg, prm, gid,
-    live, parent, core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, soma_src, out_ptr, out_slot,
+    t, seed, axons, n_axons, loop_src, loop_n, starts, ax_start, part_ptr, s_post, s_wact, s_delay, kind, ptab, gid,
+    live, core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, soma_src, out_ptr, out_slot,
     out_axon, slot_ptr, out_buf, route_cost, visit, qmask, pokem, lazym, pendm, wcore, ax_cnt, src_ax_ptr, src_cnt,
     part_lo, part_cnt, part_n, spk_order,
 ):  # fmt: skip
@@ -486,6 +481,24 @@ def step(
     A batch whose cores are interleaved for its parts (``spk_order``, CoreBatch.set_parts) puts its fired
     somas back in the order of its cores sorted: the same spikes, routes and records as one part.
     """
+    _pre(axons, n_axons, loop_src, loop_n, starts, ax_start, s_post, cnt, core_ptr, ax_cnt, src_ax_ptr, src_cnt)
+    shared = (starts, n_axons, loop_src, loop_n[0], part_ptr, s_post, s_wact, s_delay, kind, ptab, gid, live,
+              core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cx_core, visit, qmask, pokem, lazym, pendm,
+              wcore)  # fmt: skip
+    if part_lo.shape[0] == 2:  # one part counts into the batch's table and leaves its spikes where they belong
+        n_spk = _part(t, seed, 0, part_lo[0], part_lo[1], shared, cnt)
+    else:
+        _parts(t, seed, part_lo, shared, part_cnt, part_n)
+        n_spk = _merge(part_lo, part_n, part_cnt, spk_buf, cnt)
+    _post(n_spk, spk_buf, spk_order, cx_core, route_cost, cnt, soma_src, loop_src, loop_n, out_ptr, out_slot, out_axon,
+          slot_ptr, out_buf)  # fmt: skip
+    return n_spk
+
+
+@njit(cache=True, inline="always")
+def _pre(axons, n_axons, loop_src, loop_n, starts, ax_start, s_post, cnt, core_ptr, ax_cnt, src_ax_ptr, src_cnt):
+    """What a step does before its parts: the first synapses of its input axons, and the counters of its
+    cores that do not depend on the updates (every update inactive until counted active, the events)."""
     for i in range(n_axons):
         starts[i] = ax_start[axons[i]]
     if n_axons >= SORT_MIN:  # in arrival order each axon is a cache miss into the synapse arrays
@@ -493,24 +506,30 @@ def step(
     for k in range(core_ptr.shape[0] - 1):
         cnt[k, CNT_INACTIVE] += core_ptr[k + 1] - core_ptr[k]
     count_events(axons, n_axons, loop_src, loop_n[0], ax_cnt, src_ax_ptr, src_cnt, cnt)
-    n_parts = part_lo.shape[0] - 1
-    shared = (starts, n_axons, loop_src, loop_n[0], part_ptr, s_post, s_wact, s_delay, cfg, prm, gid, live, parent,
-              core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cx_core, visit, qmask, pokem, lazym, pendm,
-              wcore)  # fmt: skip
-    if n_parts == 1:  # one part counts into the batch's table and leaves its spikes where they belong
-        n_spk = _part(t, seed, 0, part_lo[0], part_lo[1], shared, cnt)
-    else:
-        _parts(t, seed, part_lo, shared, part_cnt, part_n)
-        n_spk = 0
-        for j in range(n_parts):  # in index order, as one part would have left them
-            base = part_lo[j]
-            for m in range(part_n[j]):
-                spk_buf[n_spk] = spk_buf[base + m]
-                n_spk += 1
-            for k in range(cnt.shape[0]):
-                for c in range(N_COUNTERS):
-                    cnt[k, c] += part_cnt[j, k, c]
-                    part_cnt[j, k, c] = 0
+
+
+@njit(cache=True, inline="always")
+def _merge(part_lo, part_n, part_cnt, spk_buf, cnt):
+    """The parts' fired somas gathered in index order, as one part would have left them, and their counters
+    (only the columns the parts count: learning may be counting into ``cnt`` meanwhile). Returns how many."""
+    n_spk = 0
+    for j in range(part_lo.shape[0] - 1):
+        base = part_lo[j]
+        for m in range(part_n[j]):
+            spk_buf[n_spk] = spk_buf[base + m]
+            n_spk += 1
+        for k in range(cnt.shape[0]):
+            for c in (CNT_SPIKES, CNT_ACTIVE, CNT_INACTIVE):
+                cnt[k, c] += part_cnt[j, k, c]
+                part_cnt[j, k, c] = 0
+    return n_spk
+
+
+@njit(cache=True, inline="always")
+def _post(n_spk, spk_buf, spk_order, cx_core, route_cost, cnt, soma_src, loop_src, loop_n, out_ptr, out_slot,
+          out_axon, slot_ptr, out_buf):  # fmt: skip
+    """What a step does after its parts: its fired somas in the order of the cores sorted, what their
+    messages cost, the sources they are next step, and their routes out."""
     if spk_order.shape[1] > 0 and n_spk > 1:  # interleaved cores: back in the order of the cores sorted
         key = spk_order[2]
         for j in range(n_spk):
@@ -532,7 +551,6 @@ def step(
             n_loop += 1
     loop_n[0] = n_loop
     route_events(spk_buf, n_spk, out_ptr, out_slot, out_axon, slot_ptr, out_buf)
-    return n_spk
 
 
 @njit(cache=True)
@@ -900,39 +918,137 @@ def step_learn(t, seed, axons, n_axons, S, ax_src, ext, LT, LE, epoch, due):
     return n_spk
 
 
+@njit(cache=True, inline="always")
+def _take_inputs(s, in_ptr, in_src, port_src, loop_src, loop_n, ext, learning):
+    """Step s's input sources after the batch's own sources of the step before (in loop_src), and their
+    copy in ``ext`` for the pre traces (step() reuses loop_src); returns how many there are."""
+    m = loop_n[0]
+    for k in range(in_ptr[s], in_ptr[s + 1]):
+        c = port_src[in_src[k]]
+        if c >= 0:
+            loop_src[m] = c
+            m += 1
+    loop_n[0] = m
+    if learning:
+        for k in range(m):
+            ext[k] = loop_src[k]
+    return m
+
+
+@njit(cache=True, inline="always")
+def _emit(s, n_spk, spk_buf, spk_ptr, spk_out):
+    base = spk_ptr[s]
+    for j in range(n_spk):
+        spk_out[base + j] = spk_buf[j]
+    spk_ptr[s + 1] = base + n_spk
+
+
+JOIN_TIMEOUT = 1 << 28  # cycles (~0.1 s) for the threads of run_block's region to arrive (sync.join)
+
+
 @njit(cache=True)
-def run_block(t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT, LE, epoch, due, spk_ptr, spk_out):
+def run_block(t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT, LE, epoch, due, spk_ptr, spk_out, sync,
+              threads):  # fmt: skip
     """Up to ``n`` steps from t0 in one call, for a batch whose only input is a source known in advance
     (``in_src[in_ptr[s]:in_ptr[s+1]]``: the source's local ids firing at step t0 + s; ``port_src``: their
     batch source ids, -1 for one without synapses here). ``S`` is ``step``'s argument tuple after (t, seed,
-    axons, n_axons); ``LT``, ``LE``, ``epoch``, ``due`` those of ``learn``.
+    axons, n_axons); ``LT``, ``LE``, ``epoch``, ``due`` those of ``learn``; ``ext`` holds two buffers of the
+    sources delivered at a step (for the pre traces); ``sync`` is _run_parts' scratch, which runs only
+    when numba has a thread for each part (``threads``: numba.get_num_threads()).
 
     The fired somas of step t0 + s are spk_out[spk_ptr[s]:spk_ptr[s+1]]. Stops early (returns the number of
     steps done) when spk_out could not hold one more step's worth, so the caller can drain and go on.
     Identical to calling ``step`` (and the learning kernels) once per step: it is that, without Python in
-    between.
+    between, and for a batch of several parts without leaving the parallel region (_run_parts).
     """
-    loop_src, loop_n, spk_buf = S[0], S[1], S[20]
-    n_cx = spk_buf.shape[0]
+    loop_src, loop_n, spk_buf, part_lo = S[0], S[1], S[19], S[39]
+    n_cx, n_ext = spk_buf.shape[0], loop_src.shape[0]
     spk_ptr[0] = 0
+    if 2 < part_lo.shape[0] <= threads + 1 and n > 1 and n_cx <= spk_out.shape[0]:
+        sync[:] = 0
+        done = _run_parts(t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT, LE, epoch, due, spk_ptr,
+                          spk_out, sync)  # fmt: skip
+        if done >= 0:
+            return done
     for s in range(n):
         if spk_ptr[s] + n_cx > spk_out.shape[0]:
             return s
         t = t0 + s
-        m = loop_n[0]  # the batch's own sources of step t - 1, then the input neurons firing for t
-        for k in range(in_ptr[s], in_ptr[s + 1]):
-            c = port_src[in_src[k]]
-            if c >= 0:
-                loop_src[m] = c
-                m += 1
-        loop_n[0] = m
-        if learning:  # the pre traces see every delivered source: keep them before step() reuses loop_src
-            ext[:m] = loop_src[:m]
+        xt = ext[:n_ext]
+        m = _take_inputs(s, in_ptr, in_src, port_src, loop_src, loop_n, xt, learning)
         n_spk = step(t, seed, ext[:0], 0, *S)
-        base = spk_ptr[s]
-        for j in range(n_spk):
-            spk_out[base + j] = spk_buf[j]
-        spk_ptr[s + 1] = base + n_spk
+        _emit(s, n_spk, spk_buf, spk_ptr, spk_out)
         if learning:
-            learn(t, seed, ext[:m], LT, LE, epoch, due)
+            learn(t, seed, xt[:m], LT, LE, epoch, due)
     return n
+
+
+_M_SLOT = 24  # sync slots of _run_parts: the sources delivered at steps of even and odd t, then the go flag
+_GO, _DONE = 40, 48
+
+
+@njit(cache=True, parallel=True)
+def _run_parts(t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT, LE, epoch, due, spk_ptr, spk_out, sync):
+    """run_block for a batch of several parts, in one parallel region for the whole block (_block_thread).
+    Returns the steps done, or -1 before any when the threads could not all run at once (sync.join): the
+    caller then steps on its own."""
+    n_parts = S[39].shape[0] - 1
+    for j in prange(n_parts):
+        _block_thread(j, t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT, LE, epoch, due, spk_ptr, spk_out,
+                      sync)  # fmt: skip
+    return sync[_DONE] if sync[JOINED] > 0 else -1
+
+
+@njit(cache=True)
+def _block_thread(j, t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT, LE, epoch, due, spk_ptr, spk_out,
+                  sync):  # fmt: skip
+    """Thread j of _run_parts steps part j; between the parts of two steps thread 0 does what ``step`` does
+    around them (gather, route, the next step's inputs and counts) while the last thread learns. Two
+    barriers a step (sync.barrier) replace a region entered and left every step (~2.5 us, a tenth of
+    SLAM's step on two threads). The learning of step t reads the sources of t from one of ext's two
+    buffers while thread 0 fills the other for t + 1, and it counts only into CNT_LEARN, which nothing
+    else there touches."""
+    (loop_src, loop_n, starts, ax_start, part_ptr, s_post, s_wact, s_delay, kind, ptab, gid, live, core_ptr, u, v,
+     ref, Q, val, spk, spk_buf, fired_t, cnt, cx_core, soma_src, out_ptr, out_slot, out_axon, slot_ptr, out_buf,
+     route_cost, visit, qmask, pokem, lazym, pendm, wcore, ax_cnt, src_ax_ptr, src_cnt, part_lo, part_cnt, part_n,
+     spk_order) = S  # fmt: skip
+    n_parts = part_lo.shape[0] - 1
+    n_cx, n_ext = spk_buf.shape[0], loop_src.shape[0]
+    if not join(sync, n_parts, JOIN_TIMEOUT):
+        return
+    gen = 0
+    if j == 0:  # step t0's inputs and counts
+        b = (t0 & 1) * n_ext
+        sync[_M_SLOT + (t0 & 1)] = _take_inputs(0, in_ptr, in_src, port_src, loop_src, loop_n, ext[b : b + n_ext],
+                                                learning)  # fmt: skip
+        _pre(starts[:0], 0, loop_src, loop_n, starts, ax_start, s_post, cnt, core_ptr, ax_cnt, src_ax_ptr, src_cnt)
+    gen = barrier(sync, n_parts, gen)
+    s = 0
+    while True:
+        t = t0 + s
+        shared = (starts, 0, loop_src, loop_n[0], part_ptr, s_post, s_wact, s_delay, kind, ptab, gid, live, core_ptr,
+                  u, v, ref, Q, val, spk, spk_buf, fired_t, cx_core, visit, qmask, pokem, lazym, pendm,
+                  wcore)  # fmt: skip
+        part_n[j] = _part(t, seed, j, part_lo[j], part_lo[j + 1], shared, part_cnt[j])
+        gen = barrier(sync, n_parts, gen)
+        if j == 0:
+            n_spk = _merge(part_lo, part_n, part_cnt, spk_buf, cnt)
+            _post(n_spk, spk_buf, spk_order, cx_core, route_cost, cnt, soma_src, loop_src, loop_n, out_ptr, out_slot,
+                  out_axon, slot_ptr, out_buf)  # fmt: skip
+            _emit(s, n_spk, spk_buf, spk_ptr, spk_out)
+            go = s + 1 < n and spk_ptr[s + 1] + n_cx <= spk_out.shape[0]
+            if go:
+                b = ((t + 1) & 1) * n_ext
+                sync[_M_SLOT + ((t + 1) & 1)] = _take_inputs(s + 1, in_ptr, in_src, port_src, loop_src, loop_n,
+                                                             ext[b : b + n_ext], learning)  # fmt: skip
+                _pre(starts[:0], 0, loop_src, loop_n, starts, ax_start, s_post, cnt, core_ptr, ax_cnt, src_ax_ptr,
+                     src_cnt)  # fmt: skip
+            sync[_GO] = 1 if go else 0
+            sync[_DONE] = s + 1
+        if j == n_parts - 1 and learning:
+            b = (t & 1) * n_ext
+            learn(t, seed, ext[b : b + sync[_M_SLOT + (t & 1)]], LT, LE, epoch, due)
+        gen = barrier(sync, n_parts, gen)
+        if sync[_GO] == 0:
+            return
+        s += 1
