@@ -6,6 +6,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from neuromesh.flat import flatten
+from neuromesh.inputs import SpikeSchedule
 from neuromesh.mapping import CoreLimits
 from neuromesh.refsim import simulate
 from neuromesh.runtime.local import run_local
@@ -114,6 +115,49 @@ def test_fused_blocks_match_reference(seed, every):
     d = result["in:spikes"]
     exp = sorted((int(t), int(i)) for t, i in zip(*sched.spikes["in"], strict=True) if t <= steps)
     assert sorted(set(exp)) == list(zip(d.spike_steps.tolist(), d.spike_ids.tolist(), strict=True))
+
+
+def test_fused_blocks_cut_short_for_room_resume_and_grow_the_buffer(monkeypatch):
+    """A fused actor's spike buffer holds a block's fired somas; a block stops early while the buffer could
+    not hold another step's worth, the rest of its inputs are stepped next, and the buffer doubles up to
+    actor.SPIKE_ROOM. 300 neurons, each firing every step (a bias above threshold), and ~50 steps' worth of
+    room to start with (BLOCK x 16 entries): blocks are cut, less as the buffer grows; the spikes equal the
+    reference."""
+    from neuromesh.core.batch import CoreBatch
+    from neuromesh.model.compartment import Compartment
+    from neuromesh.network import Network
+    from neuromesh.runtime import actor as actor_mod
+
+    n, steps = 300, 3000
+    monkeypatch.setattr(actor_mod, "BLOCK", 1024)
+    monkeypatch.setattr(actor_mod, "SPIKE_ROOM", 1024 * n)
+    calls = []
+    block = CoreBatch.run_block
+
+    def logged(b, t0, k, in_ptr, in_src, spk_ptr, spk_out):
+        done = block(b, t0, k, in_ptr, in_src, spk_ptr, spk_out)
+        calls.append((k, done, len(spk_out)))
+        return done
+
+    monkeypatch.setattr(CoreBatch, "run_block", logged)
+    net = Network(seed=3)
+    net.input("in", 4)
+    net.group("g", n, Compartment(vth=10, bias=1000, refract=1, du=4096))  # 1000 > 640: fires every step
+    net.connect("in", "g", w=-255, kind="dense", sign_mode="inh", name="in->g")  # silences them a while
+    net.probe("g", "spikes")
+    sched = SpikeSchedule()
+    sched.add(net, "in", np.arange(1, steps, 50), np.arange(1, steps, 50) % 4)
+    result = run_local(net, steps, schedule=sched)
+    ref = simulate(flatten(net), steps, sched.gids_by_step(net, steps))
+    st_, ids = np.nonzero(ref.spikes[:, net.groups["g"].gids()])
+    d = result["g:spikes"]
+    np.testing.assert_array_equal(d.spike_steps, st_ + 1)
+    np.testing.assert_array_equal(d.spike_ids, ids)
+    assert len(st_) > n * steps // 3  # they do fire most steps
+    cut = [(k, done, room) for k, done, room in calls if done < k]
+    rooms = [room for *_, room in calls]
+    assert cut and rooms[-1] > rooms[0] and rooms == sorted(rooms) and max(rooms) <= 1024 * n
+    assert sum(done for _, done, _ in calls) == steps
 
 
 @pytest.mark.parametrize("t_epoch", [1, 2, 4])

@@ -23,7 +23,11 @@ from ..packet import Packet
 from .inbox import Inbox
 
 YIELD_EVERY = 64  # steps between voluntary yields of an actor that never has to wait
-BLOCK = 256  # steps per compiled call of a fused actor
+# steps a fused actor takes from its source at once (and at most per compiled call). The source's and the
+# recorder's work per block is mostly fixed costs of numpy calls: SLAM's gateway took 5.3/4.5 us a step in
+# blocks of up to 256 steps and 3.2/3.2 in blocks of up to 1024 (30 s runs, alternating)
+BLOCK = 1024
+SPIKE_ROOM = 1 << 20  # entries a fused actor's spike buffer may grow to (8 MB)
 
 
 class Unit(Protocol):
@@ -155,6 +159,8 @@ class Actor:
             if self.on_block is not None:
                 self.on_block(t, k, in_ptr, in_src, spk_ptr, spk_out)
             pending = None if k == n else (in_ptr[k:] - in_ptr[k], in_src[in_ptr[k] :])
+            if k < n and len(spk_out) < SPIKE_ROOM:  # the block was cut short for room: more next time
+                spk_out = np.zeros(min(2 * len(spk_out), SPIKE_ROOM), np.int64)
             t += k
             self.last_step = t - 1
             if self.progress is not None:
