@@ -439,7 +439,7 @@ def _part_call(t, seed, part, lo, hi, shared, cnt):
 def _parts(t, seed, part_lo, shared, part_cnt, part_n):
     """The parts of a step at once, one per thread (numba's pool)."""
     for j in prange(part_lo.shape[0] - 1):
-        part_n[j] = _part_call(t, seed, j, part_lo[j], part_lo[j + 1], shared, part_cnt[j])
+        part_n[j] = _part_call(t, seed, np.int64(j), part_lo[j], part_lo[j + 1], shared, part_cnt[j])
 
 
 # numba's thread pool is started here, at import, not by the first call of _parts. A process that loads
@@ -993,9 +993,9 @@ def _run_parts(t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT, LE, 
     Returns the steps done, or -1 before any when the threads could not all run at once (sync.join): the
     caller then steps on its own."""
     n_parts = S[39].shape[0] - 1
-    for j in prange(n_parts):
-        _block_thread(j, t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT, LE, epoch, due, spk_ptr, spk_out,
-                      sync)  # fmt: skip
+    for j in prange(n_parts):  # (j cast: numba types it both int64 and uint64, which compiled the callee twice)
+        _block_thread(np.int64(j), t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT, LE, epoch, due,
+                      spk_ptr, spk_out, sync)  # fmt: skip
     return sync[_DONE] if sync[JOINED] > 0 else -1
 
 
@@ -1017,6 +1017,7 @@ def _block_thread(j, t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT
     if not join(sync, n_parts, JOIN_TIMEOUT):
         return
     gen = 0
+    no_axons = np.int64(0)  # (not a literal 0: _part_call then has step's argument types, compiled once)
     if j == 0:  # step t0's inputs and counts
         b = (t0 & 1) * n_ext
         sync[_M_SLOT + (t0 & 1)] = _take_inputs(0, in_ptr, in_src, port_src, loop_src, loop_n, ext[b : b + n_ext],
@@ -1026,10 +1027,10 @@ def _block_thread(j, t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT
     s = 0
     while True:
         t = t0 + s
-        shared = (starts, 0, loop_src, loop_n[0], part_ptr, s_post, s_wact, s_delay, kind, ptab, gid, live, core_ptr,
-                  u, v, ref, Q, val, spk, spk_buf, fired_t, cx_core, visit, qmask, pokem, lazym, pendm,
+        shared = (starts, no_axons, loop_src, loop_n[0], part_ptr, s_post, s_wact, s_delay, kind, ptab, gid, live,
+                  core_ptr, u, v, ref, Q, val, spk, spk_buf, fired_t, cx_core, visit, qmask, pokem, lazym, pendm,
                   wcore)  # fmt: skip
-        part_n[j] = _part(t, seed, j, part_lo[j], part_lo[j + 1], shared, part_cnt[j])
+        part_n[j] = _part_call(t, seed, j, part_lo[j], part_lo[j + 1], shared, part_cnt[j])
         gen = barrier(sync, n_parts, gen)
         if j == 0:
             n_spk = _merge(part_lo, part_n, part_cnt, spk_buf, cnt)
