@@ -983,8 +983,8 @@ def run_block(t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT, LE, e
     return n
 
 
-_M_SLOT = 24  # sync slots of _run_parts: the sources delivered at steps of even and odd t, then the go flag
-_GO, _DONE = 40, 48
+_M_SLOT = 24  # sync slots of _run_parts: how many sources are delivered at steps of even and odd t (24, 25),
+_GO, _DONE = 40, 48  # whether the threads step on, and the steps done
 
 
 @njit(cache=True, parallel=True)
@@ -997,6 +997,17 @@ def _run_parts(t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT, LE, 
         _block_thread(np.int64(j), t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT, LE, epoch, due,
                       spk_ptr, spk_out, sync)  # fmt: skip
     return sync[_DONE] if sync[JOINED] > 0 else -1
+
+
+@njit(cache=True, inline="always")
+def _inputs_and_pre(s, t, in_ptr, in_src, port_src, ext, learning, sync, S):
+    """_block_thread's thread 0 before the parts of step t (block step s): its inputs, copied into ext's
+    buffer for the parity of t (their number in sync), and the counts that precede the parts."""
+    loop_src, loop_n, starts, ax_start, s_post, cnt, core_ptr = S[0], S[1], S[2], S[3], S[5], S[21], S[12]
+    n_ext = loop_src.shape[0]
+    b = (t & 1) * n_ext
+    sync[_M_SLOT + (t & 1)] = _take_inputs(s, in_ptr, in_src, port_src, loop_src, loop_n, ext[b : b + n_ext], learning)
+    _pre(starts[:0], 0, loop_src, loop_n, starts, ax_start, s_post, cnt, core_ptr, S[36], S[37], S[38])
 
 
 @njit(cache=True)
@@ -1019,10 +1030,7 @@ def _block_thread(j, t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT
     gen = 0
     no_axons = np.int64(0)  # (not a literal 0: _part_call then has step's argument types, compiled once)
     if j == 0:  # step t0's inputs and counts
-        b = (t0 & 1) * n_ext
-        sync[_M_SLOT + (t0 & 1)] = _take_inputs(0, in_ptr, in_src, port_src, loop_src, loop_n, ext[b : b + n_ext],
-                                                learning)  # fmt: skip
-        _pre(starts[:0], 0, loop_src, loop_n, starts, ax_start, s_post, cnt, core_ptr, ax_cnt, src_ax_ptr, src_cnt)
+        _inputs_and_pre(0, t0, in_ptr, in_src, port_src, ext, learning, sync, S)
     gen = barrier(sync, n_parts, gen)
     s = 0
     while True:
@@ -1039,11 +1047,7 @@ def _block_thread(j, t0, n, seed, in_ptr, in_src, port_src, ext, S, learning, LT
             _emit(s, n_spk, spk_buf, spk_ptr, spk_out)
             go = s + 1 < n and spk_ptr[s + 1] + n_cx <= spk_out.shape[0]
             if go:
-                b = ((t + 1) & 1) * n_ext
-                sync[_M_SLOT + ((t + 1) & 1)] = _take_inputs(s + 1, in_ptr, in_src, port_src, loop_src, loop_n,
-                                                             ext[b : b + n_ext], learning)  # fmt: skip
-                _pre(starts[:0], 0, loop_src, loop_n, starts, ax_start, s_post, cnt, core_ptr, ax_cnt, src_ax_ptr,
-                     src_cnt)  # fmt: skip
+                _inputs_and_pre(s + 1, t + 1, in_ptr, in_src, port_src, ext, learning, sync, S)
             sync[_GO] = 1 if go else 0
             sync[_DONE] = s + 1
         if j == n_parts - 1 and learning:
