@@ -2,6 +2,8 @@
 
 import os
 import signal
+import subprocess
+import sys
 import threading
 
 import pytest
@@ -52,3 +54,35 @@ def test_the_second_signal_interrupts():
     assert first == [signal.SIGTERM]
     with pytest.raises(KeyboardInterrupt):
         h(signal.SIGINT)
+
+
+HAMMER = """
+import os, queue, signal, sys, threading, time
+from neuromesh.runtime.signals import event_queue
+sys.setswitchinterval(1e-4)
+events, n = event_queue(), 200
+signal.signal(signal.SIGUSR1, lambda s, f: events.put("signal"))
+
+def send():
+    for _ in range(n):
+        os.kill(os.getpid(), signal.SIGUSR1)
+        time.sleep(0.0005)
+    events.put("done")
+
+threading.Thread(target=send, daemon=True).start()
+got = []
+while not got or got[-1] != "done":  # the main thread is inside the queue's get nearly all the time
+    try:
+        got.append(events.get_nowait())
+    except queue.Empty:
+        pass
+print(len(got) - 1)  # signals that arrive before the handler ran for the last one are merged: <= n
+"""
+
+
+def test_a_signal_handler_can_put_while_the_main_thread_is_inside_get():
+    """The launcher's watch loop takes events from the queue its SIGINT handler puts into. With
+    queue.Queue this script hangs within its 200 signals (the handler waits for the lock of the get it
+    interrupted), 5 times of 5 on this machine; a hang fails the test by its timeout, not the suite."""
+    r = subprocess.run([sys.executable, "-c", HAMMER], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and 100 <= int(r.stdout) <= 200, r.stderr[-2000:]

@@ -57,7 +57,7 @@ from ..transport.session import session as zenoh_session
 from ..transport.zenoh_config import DEFAULT_LEASE_MS, free_ports, mesh_config, read_config
 from .local import RunResult
 from .plan import make_plan
-from .signals import handling, once_then_interrupt
+from .signals import event_queue, handling, once_then_interrupt
 from .worker import lost_message
 
 log = logging.getLogger(__name__)
@@ -237,7 +237,7 @@ class Launcher:
     def run(self) -> MeshResult:
         self._prepare_out_dir()
         job = self._job().encode()
-        events: queue.Queue = queue.Queue()
+        events = event_queue()  # also fed by the signal handler below
         logs = self.out_dir if self.out_dir is not None else Path(tempfile.mkdtemp(prefix="neuromesh-logs-"))
         logs.mkdir(parents=True, exist_ok=True)
         cfg = mesh_config(listen=[self.endpoint], connect=self.connect, lease_ms=self.lease_ms, gossip=self.gossip,
@@ -297,7 +297,7 @@ class Launcher:
             if self.out_dir is None:  # the logs' tails of failed workers are in the errors already
                 shutil.rmtree(logs, ignore_errors=True)
 
-    def _watch(self, session, events: queue.Queue, procs: dict[int, subprocess.Popen], logs: Path):
+    def _watch(self, session, events: queue.SimpleQueue, procs: dict[int, subprocess.Popen], logs: Path):
         """Collect results until every worker has reported or is known gone; the first failure aborts all."""
         results: dict[int, WorkerResult] = {}
         gone: dict[int, str] = {}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import queue
 import signal
 import threading
 from collections.abc import Callable, Iterator
@@ -37,3 +38,11 @@ def once_then_interrupt(action: Callable[[int], None]) -> Callable[[int], None]:
         action(signum)
 
     return handler
+
+
+def event_queue() -> queue.SimpleQueue:
+    """A queue that a signal handler may put into. A handler runs on the main thread between two of its
+    bytecodes, possibly while that thread is inside the same queue's ``get``: ``queue.Queue.put`` then
+    waits for a lock its own thread holds, forever (a launcher hung after Ctrl-C this way, once in many
+    runs). ``SimpleQueue.put`` takes no lock a Python frame can hold, so it is safe there."""
+    return queue.SimpleQueue()
