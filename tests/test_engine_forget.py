@@ -9,11 +9,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from neuromesh.core import batch as batch_module
+from neuromesh.core.batch import CoreBatch
 from neuromesh.flat import P, flatten
 from neuromesh.inputs import SpikeSchedule
+from neuromesh.mapping import map_network
 from neuromesh.model.compartment import Compartment, Noise
 from neuromesh.model.dendrite import AND, Join, Neuron
 from neuromesh.network import Network
+from neuromesh.refsim import simulate
 from neuromesh.runtime.local import run_local
 from tests.netgen import probe_everything, random_network
 from tests.test_engine_vs_reference import assert_matches_reference
@@ -38,6 +41,96 @@ def test_forgetful_networks_match_reference_and_visited_counters(seed, batching)
     lazy, eager = _run_both(net, steps, sched, batching=batching)
     assert_matches_reference(net, sched, steps, lazy)  # u and v of a resting compartment read as its rest
     np.testing.assert_array_equal(lazy.counters, eager.counters)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10**6))
+def test_unobserved_coincidence_leaves_step_as_the_reference(seed):
+    """With only spikes probed, no u or v is observed (CoreBatch.observe), and a coincidence leaf whose input
+    did not pass stores nothing: the spikes must still be the reference simulator's, the counters those of
+    visiting everything (which stores every update), in one part and in three."""
+    net, sched, steps = random_network(seed, forget=0.6)
+    for g in net.groups.values():
+        if not g.is_input:
+            net.probe(g.name, "spikes")
+    ref = simulate(flatten(net), steps, sched.gids_by_step(net, steps))
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(batch_module, "MIN_PART_CX", 16)
+        lazy, eager = _run_both(net, steps, sched)
+        three = run_local(net, steps, schedule=sched, threads=3)
+    for g in (g for g in net.groups.values() if not g.is_input):
+        st_, ids = np.nonzero(ref.spikes[:, g.gids()])
+        for run in (lazy, eager, three):
+            np.testing.assert_array_equal(run[f"{g.name}:spikes"].spike_steps, st_ + 1, err_msg=g.name)
+            np.testing.assert_array_equal(run[f"{g.name}:spikes"].spike_ids, ids, err_msg=g.name)
+    np.testing.assert_array_equal(lazy.counters, eager.counters)
+    np.testing.assert_array_equal(three.counters, eager.counters)
+
+
+def _coincidence_trees(seed: int):
+    """40 neurons of 4 coincidence leaves (PASS, forget in one step, pass only both inputs together) under
+    an ADD tree, as SLAM's likelihood and border cells; two inputs of 8 axons spiking at random."""
+    rng = np.random.default_rng(seed)
+    net = Network(seed=seed)
+    net.input("a", 8)
+    net.input("b", 8)
+    leaf = Compartment(vth=int(40 * 1.5), thr_mode="pass_v", **FORGETS)
+    node = Compartment(vth=0, thr_mode="pass_v", **FORGETS)
+    comps = {f"l{k}": leaf for k in range(4)} | {"s0": node, "s1": node, "soma": Compartment(vth=40, dv=2048)}
+    joins = {"s0": Join("ADD", "l0", "l1"), "s1": Join("ADD", "l2", "l3"), "soma": Join("ADD", "s0", "s1")}
+    net.group("g", 40, Neuron(comps, joins))
+    for k in range(4):
+        for src in ("a", "b"):
+            pre = rng.integers(0, 8, 40)
+            net.connect(src, ("g", f"l{k}"), w=40, kind="edges", pre=pre, post=np.arange(40), name=f"{src}->l{k}")
+    steps = 60
+    sched = SpikeSchedule()
+    for src in ("a", "b"):
+        t, i = np.nonzero(rng.random((steps, 8)) < 0.3)
+        sched.add(net, src, t + 1, i)
+    return net, sched, steps
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_coincidence_trees_step_as_the_reference(seed):
+    """Most leaves see one input, which an unobserved leaf does not store (CoreBatch.observe), and some two,
+    which they pass up. Spikes as the reference simulator's and counters as visiting everything, in one part
+    and in three; then every u and v probed (observed: the general path) as the reference's."""
+    net, sched, steps = _coincidence_trees(seed)
+    net.probe("g", "spikes")
+    ref = simulate(flatten(net), steps, sched.gids_by_step(net, steps))
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(batch_module, "MIN_PART_CX", 16)
+        lazy, eager = _run_both(net, steps, sched)
+        three = run_local(net, steps, schedule=sched, threads=3)
+    st_, ids = np.nonzero(ref.spikes[:, net.groups["g"].gids()])
+    assert 20 < len(st_) < steps * 40 / 2  # coincidences happen, and not always
+    for run in (lazy, eager, three):
+        np.testing.assert_array_equal(run["g:spikes"].spike_steps, st_ + 1)
+        np.testing.assert_array_equal(run["g:spikes"].spike_ids, ids)
+    np.testing.assert_array_equal(lazy.counters, eager.counters)
+    np.testing.assert_array_equal(three.counters, eager.counters)
+    net, sched, steps = _coincidence_trees(seed)
+    probe_everything(net)
+    assert_matches_reference(net, sched, steps, run_local(net, steps, schedule=sched))
+
+
+def test_state_reads_only_observed_compartments():
+    """An unobserved coincidence leaf may hold a stale u and v (CoreBatch.observe), so ``state`` refuses to
+    read any compartment it was not told to keep; the recorders tell it."""
+    net = Network(seed=0)
+    net.input("a", 1)
+    comps = {"leaf": Compartment(vth=1, thr_mode="pass_v", **FORGETS), "soma": Compartment(vth=0)}
+    net.group("g", 2, Neuron(comps, {"soma": Join("ADD", "leaf")}))
+    net.connect("a", ("g", "leaf"), w=100, kind="dense", name="a->leaf")
+    flat = flatten(net)
+    mapping = map_network(flat)
+    b = CoreBatch(flat, mapping, range(mapping.n_cores))
+    leaves = b.lut[net.groups["g"].gids("leaf")]
+    b.observe(leaves[:1])
+    assert b.state("u", leaves[:1]).tolist() == [0]
+    with pytest.raises(ValueError, match=f"compartments \\[{leaves[1]}\\] are not observed"):
+        b.state("v", leaves)
 
 
 def test_generated_networks_hold_resting_compartments():

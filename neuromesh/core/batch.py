@@ -235,6 +235,7 @@ class CoreBatch:
         self.lazym = np.stack([_bitmap(np.nonzero(r)[0], words) for r in
                                (rests, rests & ~biased & (path >= K.C_LEAF_U), rests & biased)], 1)  # fmt: skip
         self.pendm = np.zeros(words, np.uint64)
+        self._observed = np.zeros(n, np.bool_)  # whose u and v ``state`` may read (observe)
         ends = self.cx_core[np.minimum(64 * np.arange(words) + 63, n - 1)]
         self.wcore = np.where(self.cx_core[64 * np.arange(words)] == ends, ends, -1).astype(np.int32)  # -1: cores
         self.val = np.zeros(n, np.int64)
@@ -397,10 +398,24 @@ class CoreBatch:
         return self.outbox.packets(t, self.slot_ptr, self.out_buf)
 
     # ------------------------------------------------------------------ views for probes
+    def observe(self, local: np.ndarray) -> None:
+        """Keep the u and v of the compartments ``local`` exact after every step, for ``state`` (probes; before
+        the run). Unobserved, a coincidence leaf (a PASS leaf that rests in one step, on the kernel's leaf
+        path) whose input did not pass stores nothing: it pushes nothing, and its state is gone a step
+        later. Those are most of SLAM's likelihood-tree updates, and skipping their four stores measured
+        +8 % (docs/engine.md). An observed one takes the general path, which stores every update."""
+        local = np.asarray(local, np.int64)
+        self._observed[local] = True
+        leaf = local[self.ptab[self.kind[local], K.C_GENERAL] == K.C_LEAF_PASS]
+        self.lazym[:, 1] &= ~_bitmap(leaf, len(self.lazym))
+
     def state(self, var: str, local: np.ndarray) -> np.ndarray:
-        """``var`` ("u" or "v") of the compartments ``local`` after the last step. A compartment that rests in
-        one step (``lazym``) and was not updated in the last step keeps a stale value; its state is its rest:
-        u = 0, v = its bias clipped to [vmin, vmax] (rests_in_one_step)."""
+        """``var`` ("u" or "v") of the compartments ``local`` (observed: ``observe``) after the last step. A
+        compartment that rests in one step (``lazym``) and was not updated in the last step keeps a stale
+        value; its state is its rest: u = 0, v = its bias clipped to [vmin, vmax] (rests_in_one_step)."""
+        if not self._observed[local].all():
+            bad = np.asarray(local)[~self._observed[local]]
+            raise ValueError(f"CoreBatch.state: compartments {bad[:4].tolist()} are not observed (CoreBatch.observe)")
         w = local >> 6
         stale = ((self.lazym[w, 0] & ~self.pendm[w]) >> (local & 63).astype(np.uint64)) & np.uint64(1)
         c = self.ptab[self.kind[local]]

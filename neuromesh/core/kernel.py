@@ -272,7 +272,8 @@ def _part(t, seed, part, lo, hi, shared, cnt):
         pokem[wi] = 0
         keep = np.uint64(0)
         act = np.uint64(0)  # the active updates, counted per word
-        while fl != 0:  # the leaf path below where u and v decay fully, bias is 0 and ref stays 0
+        while fl != 0:  # the leaf path below where u and v decay fully, bias is 0 and ref stays 0; its PASS
+            # leaves hold val 0 and spk False whenever they did not pass (the parent clears what it read)
             i = wi * 64 + np.int64(trailing_zeros(fl))
             fl &= fl - _ONE
             q = _wrap(qrow[i], fx.Q_BITS)
@@ -285,8 +286,12 @@ def _part(t, seed, part, lo, hi, shared, cnt):
             vi = min(max(q, ptab[k, C_VMIN]), ptab[k, C_VMAX])
             theta = vi > ptab[k, C_VTH]
             g = ptab[k, C_GENERAL]
+            act |= _bit(i)
+            keep |= _bit(i)  # u = q holds state: its return to rest is counted next step
+            if g == C_LEAF_PASS and not theta:  # a coincidence that did not happen: it pushes nothing and
+                continue  # forgets its state in one step, so nothing is stored (its u, v are not observed)
             if g == C_LEAF_PASS:
-                vl = vi if theta else 0
+                vl = vi
             else:
                 vl = vi if g == C_LEAF_V else q
                 if theta:
@@ -295,8 +300,6 @@ def _part(t, seed, part, lo, hi, shared, cnt):
             v[i] = vi
             val[i] = vl
             spk[i] = theta
-            act |= _bit(i)
-            keep |= _bit(i)  # u = q holds state: its return to rest is counted next step
             if vl != 0 or theta:
                 pk = i + ptab[k, C_DP]
                 if pk >> 6 == wi:

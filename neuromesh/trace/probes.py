@@ -107,6 +107,7 @@ class BatchRecorder:
                 self.spike_probes.append((pi, to_id))
             else:
                 self.state_probes.append((pi, p.var, local[have], p.every))
+                batch.observe(local[have])
                 columns[pi] = np.nonzero(have)[0]
         self.part = Part(actor, [int(c) for c in getattr(batch, "cores", [])], columns)
         self._has_series = bool(self.state_probes or self.weight_probes)
