@@ -402,8 +402,8 @@ class CoreBatch:
         """Keep the u and v of the compartments ``local`` exact after every step, for ``state`` (probes; before
         the run). Unobserved, a coincidence leaf (a PASS leaf that rests in one step, on the kernel's leaf
         path) whose input did not pass stores nothing: it pushes nothing, and its state is gone a step
-        later. Those are most of SLAM's likelihood-tree updates, and skipping their four stores measured
-        +8 % (docs/engine.md). An observed one takes the general path, which stores every update."""
+        later. Those are most of SLAM's likelihood-tree updates, and skipping their four stores made the
+        kernel ~5 % faster (docs/engine.md). An observed one takes the general path, which stores every update."""
         local = np.asarray(local, np.int64)
         self._observed[local] = True
         leaf = local[self.ptab[self.kind[local], K.C_GENERAL] == K.C_LEAF_PASS]
