@@ -8,6 +8,8 @@ from hypothesis import strategies as st
 from neuromesh.flat import flatten
 from neuromesh.inputs import SpikeSchedule
 from neuromesh.mapping import CoreLimits
+from neuromesh.model.compartment import Compartment
+from neuromesh.network import Learning, Network, Trace
 from neuromesh.refsim import simulate
 from neuromesh.runtime.local import run_local
 from tests.netgen import probe_everything, random_network
@@ -179,7 +181,7 @@ def test_terms_that_a_factor_zeroes_match_the_reference(t_epoch, rounding):
     net.connect("drive", "post", w=100, kind="one_to_one")
     rule = "dw = 2^-5*x1*y0*u1 + 2^-4*x2*y0*x0 - 2^-4*u2*y1*x0 - 2^-8*u3*w"
     lrn = Learning(dw=rule, t_epoch=t_epoch, x1=Trace(40, 0, 4.0), x2=Trace(60, 50, 8.0), y1=Trace(50, 20, 6.0),
-                   rounding=rounding)  # fmt: skip
+                   rounding="stochastic")  # fmt: skip
     net.connect("pre", "post", w=rng.integers(0, 200, (5, 4)), kind="dense", learning=lrn, name="plastic")
     probe_everything(net)
     steps = 400
@@ -190,4 +192,53 @@ def test_terms_that_a_factor_zeroes_match_the_reference(t_epoch, rounding):
     r = run_local(net, steps, schedule=sched)
     w = r["plastic:w"].values
     assert len(np.unique(w[-1])) > 5 and (w[-1] != w[0]).any()  # the weights did learn
+    assert_matches_reference(net, sched, steps, r)
+
+
+def test_a_weight_clipped_off_its_step_is_requantized_every_epoch():
+    """3-bit weights step by 32 up to 255, which is off the step. The post neuron fires for the first 8
+    steps only, pushing the weights to 255; after that no trace of theirs is set, yet every epoch must still
+    requantize them (the kernel skips a synapse that no term reaches only once its weight is settled):
+    stochastically rounded, 255 becomes 224 at some epoch (floor rounding never reaches 255). Weights
+    against the reference simulator."""
+    net = Network(seed=3)
+    net.input("pre", 4)
+    net.input("drive", 1)
+    net.group("post", 4, Compartment(vth=1, du=4096, dv=4096))
+    net.connect("drive", "post", w=200, kind="dense", name="drive")
+    lrn = Learning(dw="dw = 2^2*x1*y0", t_epoch=2, x1=Trace(60, 0, 20.0), x2=Trace(0, 0, 2.0),
+                   y1=Trace(0, 0, 2.0), y2=Trace(0, 0, 2.0), rounding="stochastic")  # fmt: skip
+    net.connect("pre", "post", w=np.full((4, 4), 96), kind="dense", num_weight_bits=3, learning=lrn, name="plastic")
+    net.probe("plastic", "w")
+    steps = 60
+    sched = SpikeSchedule()
+    sched.add(net, "pre", np.repeat([1, 2, 3], 4), np.tile(np.arange(4), 3))
+    sched.add(net, "drive", np.arange(1, 9), np.zeros(8, np.int64))
+    ref = simulate(flatten(net), steps, sched.gids_by_step(net, steps))
+    got = run_local(net, steps, schedule=sched)["plastic:w"].values
+    want = ref.w[:, net.connections["plastic"].syn_base : net.connections["plastic"].syn_base + 16]
+    assert (want[8] == 255).all() and (want[-1] < 255).any()  # clipped off the step, requantized after
+    np.testing.assert_array_equal(got, want)
+
+
+def test_two_epoch_lengths_in_one_batch():
+    """Loihi-1 has one epoch length a core, but a batch of several cores may hold plastic synapses of
+    epochs 2 and 3: the x0 and y0 set within one spec's epoch must stay set through the other's epoch ends
+    until their own. Weights, spikes and state against the reference simulator."""
+    rng = np.random.default_rng(5)
+    net = Network(seed=5)
+    net.input("pre", 6)
+    for g, t_epoch in (("a", 2), ("b", 3)):
+        net.group(g, 6, Compartment(vth=2, du=2048, dv=1024))
+        tr = Trace(40, 20, 5.0)
+        lrn = Learning(dw="dw = 2^-1*x1*y0 - 2^-2*y1*x0", t_epoch=t_epoch, x1=tr, x2=Trace(0, 0, 2.0), y1=tr,
+                       y2=Trace(0, 0, 2.0), rounding="stochastic")  # fmt: skip
+        net.connect("pre", g, w=rng.integers(0, 200, (6, 6)), kind="dense", learning=lrn, name=f"pre->{g}")
+    probe_everything(net)
+    steps = 80
+    sched = SpikeSchedule()
+    t, i = np.nonzero(rng.random((steps, 6)) < 0.3)
+    sched.add(net, "pre", t + 1, i)
+    r = run_local(net, steps, schedule=sched)
+    assert len(r.mapping.cores_gids) >= 2 and len(r.plan.actor_cores[0]) >= 2  # one batch, two cores
     assert_matches_reference(net, sched, steps, r)
