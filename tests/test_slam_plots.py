@@ -3,6 +3,7 @@
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from nets.slam.plots import _unwrapped_line, odometry_alone, write_all
 from nets.slam.run import run_slam
@@ -33,9 +34,11 @@ def test_every_picture_is_written_and_the_correction_beats_odometry_alone(tmp_pa
     assert run.error_deg[late].mean() < odo[late].mean()
 
 
+@pytest.mark.filterwarnings("error")
 def test_a_run_stopped_at_once_still_writes_its_pictures(tmp_path):
     """Ctrl-C before the first step (e.g. while the kernels load): one step runs, nothing can be decoded,
-    and the plots are written empty rather than failing after the run."""
+    and the plots are written empty rather than failing after the run, or warning of empty means and
+    empty legends."""
     stop = EarlyStop()
     stop.request()
     run = run_slam("2", 0, 5.0, stop=stop)

@@ -31,6 +31,12 @@ def odometry_alone(run: SlamRun) -> np.ndarray:
     return rec.heading_at([run.t0])[0] + np.interp(run.t, t, angle)
 
 
+def _mean(x: np.ndarray) -> float:
+    """nanmean, quietly nan for a run stopped before its first decoding window (no samples)."""
+    x = np.asarray(x, np.float64)
+    return float(np.nanmean(x)) if np.isfinite(x).any() else float("nan")
+
+
 def heading_plot(run: SlamRun, path: Path) -> None:
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     t = run.t - run.t[0] if len(run.t) else run.t  # empty: stopped before one decoding window had run
@@ -38,10 +44,10 @@ def heading_plot(run: SlamRun, path: Path) -> None:
     if run.truth is not None:
         a1.plot(t, _unwrapped_line(np.degrees(run.truth) % 360), "-", lw=1, color="k", label="ground truth")
         a2.plot(t, run.error_deg, lw=1, color="tab:red", label="SNN")
-        a2.axhline(np.nanmean(run.error_deg), ls="--", color="tab:red", lw=0.8,
-                   label=f"SNN mean {np.nanmean(run.error_deg):.1f} deg")  # fmt: skip
+        a2.axhline(_mean(run.error_deg), ls="--", color="tab:red", lw=0.8,
+                   label=f"SNN mean {_mean(run.error_deg):.1f} deg")  # fmt: skip
         odo = np.degrees(np.abs(decode.wrap(odometry_alone(run) - run.truth)))
-        a2.plot(t, odo, lw=1, color="0.5", label=f"odometry alone (integrated), mean {np.nanmean(odo):.1f} deg")
+        a2.plot(t, odo, lw=1, color="0.5", label=f"odometry alone (integrated), mean {_mean(odo):.1f} deg")
         a2.legend(loc="upper left", fontsize=8)
     a1.set_ylabel("heading (deg)")
     a1.set_ylim(0, 360)
@@ -100,7 +106,8 @@ def bayes_plot(run: SlamRun, path: Path) -> None:
         a2.legend()
     a1.set_xlabel("heading (deg)")
     a1.set_ylabel("activity")
-    a1.legend(fontsize=7)
+    if a1.get_legend_handles_labels()[0]:  # nothing to label when no window had BI activity
+        a1.legend(fontsize=7)
     a1.set_title("Bayesian inference: HD x OL -> BI")
     a2.set_xlabel(f"window ({win} ms each, windows with BI activity)")
     a2.set_ylabel("deg")
