@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 from neuromesh.mapping import CoreLimits
@@ -50,3 +51,10 @@ def seed4_source(mapping):
 
     net, sched, steps = random_network(4)
     return ScheduleSource(mapping, net.n_gids, sched.gids_by_step(net, steps + 1))
+
+
+def slow_seed4_source(mapping):
+    """seed4_source after ``NEUROMESH_TEST_BUILD_S`` seconds of sleep: a worker slow to build its actors,
+    as the first one after an install is while it compiles the kernels."""
+    time.sleep(float(os.environ["NEUROMESH_TEST_BUILD_S"]))
+    return seed4_source(mapping)

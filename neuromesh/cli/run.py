@@ -31,7 +31,8 @@ from ..transport.zenoh_config import DEFAULT_LEASE_MS
 from . import POSITIVE
 from .progress import Progress
 
-RANGES = {"workers": 1, "steps": 0, "max_cx": 1, "lease_ms": 1, "step_timeout": POSITIVE, "threads": 1}
+RANGES = {"workers": 1, "steps": 0, "max_cx": 1, "lease_ms": 1, "step_timeout": POSITIVE, "startup_timeout": POSITIVE,
+          "ready_timeout": POSITIVE, "threads": 1}  # fmt: skip
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -69,6 +70,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=1,
                         help="threads per spawned worker (default 1: the workers share this host's cores)")  # fmt: skip
     parser.add_argument("--step-timeout", type=float, default=30.0, help="abort when no step completes for this long")
+    parser.add_argument("--startup-timeout", type=float, default=60.0,
+                        help="abort when a worker has not got the job after this long (default 60 s)")  # fmt: skip
+    parser.add_argument("--ready-timeout", type=float, default=600.0,
+                        help="then abort when it has not built its cores after this many more (default 600: the "
+                             "first run after an install compiles the kernels)")  # fmt: skip
     parser.add_argument("--dry-run", action="store_true", help="write the report and placement, run nothing")
 
 
@@ -127,6 +133,7 @@ def run(args: argparse.Namespace) -> int:
             limits=limits, out_dir=args.out, run_id=args.run_id, lease_ms=args.lease_ms, host=args.host,
             protocol=args.protocol, listen=args.listen, connect=tuple(args.connect), spawn=spawn, gossip=args.gossip,
             config=args.config, shm=not args.no_shm, tap=args.tap, step_timeout_s=args.step_timeout,
+            startup_timeout_s=args.startup_timeout, ready_timeout_s=args.ready_timeout,
             threads=args.threads, on_step=progress,
             on_ready=lambda info: print(f"run {info.run_id}: launcher on {info.launcher}, workers "
                                         f"{info.workers} (pids {info.pids})", file=sys.stderr, flush=True),

@@ -13,8 +13,10 @@ done, 1 the run failed (the reason is logged), 2 no job (no launcher, or a job t
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import logging
 import os
+import signal
 import sys
 
 from ..transport.zenoh_config import DEFAULT_LEASE_MS
@@ -55,7 +57,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", default=None, help="zenoh JSON5 config laid under the mesh settings (deploy/)")
     parser.add_argument("--no-shm", action="store_true", help="no zenoh shared memory (imitate separate hosts)")
     parser.add_argument("--trace-dir", default=None, help="write this worker's trace file here (default: the job's)")
-    parser.add_argument("--startup-timeout", type=float, default=60.0, help="seconds to wait for the launcher/peers")
+    parser.add_argument("--startup-timeout", type=float, default=60.0,
+                        help="seconds to reach the launcher and get the job (default 60)")  # fmt: skip
     parser.add_argument("--threads", type=int, default=1,
                         help="threads stepping its cores (default 1; more on a host with spare cores)")  # fmt: skip
 
@@ -82,6 +85,9 @@ def run(args: argparse.Namespace) -> int:
             return 2
 
     logging.basicConfig(level=logging.INFO, format=f"%(asctime)s worker {args.worker} %(levelname)s %(message)s")
+    # SIGUSR1 writes every thread's stack to stderr (the worker's log): the launcher asks a worker that is
+    # late to join for it, so the failure says where it was stuck
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     code = run_worker(
         WorkerOptions(
             run=args.run,

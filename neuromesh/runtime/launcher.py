@@ -141,6 +141,7 @@ class Launcher:
         tap: bool = False,
         step_timeout_s: float = 30.0,
         startup_timeout_s: float = 60.0,
+        ready_timeout_s: float = 600.0,
         env: dict[str, str] | None = None,
         on_ready: Callable[[MeshInfo], None] | None = None,
         on_step: Callable[[int], None] | None = None,
@@ -174,7 +175,13 @@ class Launcher:
         if config is not None:
             read_config(config)  # a bad file is refused now, not once workers are starting
         self.barrier_only, self.tap = barrier_only, tap
+        for name, v in (("step_timeout_s", step_timeout_s), ("startup_timeout_s", startup_timeout_s),
+                        ("ready_timeout_s", ready_timeout_s)):  # fmt: skip
+            if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < float("inf"):
+                raise ValueError(f"{name} must be a positive number of seconds, got {v!r}")
+        # startup: until each worker has the job (its building token); ready: then until its alive token
         self.step_timeout_s, self.startup_timeout_s = step_timeout_s, startup_timeout_s
+        self.ready_timeout_s = ready_timeout_s
         self.env, self.on_ready, self.on_step, self.connect = env, on_ready, on_step, tuple(connect)
         if not isinstance(threads, int) or threads < 1:
             raise ValueError(f"threads must be a positive integer, got {threads!r}")
@@ -196,7 +203,7 @@ class Launcher:
             limits={"max_cx": lim.max_cx, "max_in_axons": lim.max_in_axons, "max_out_axons": lim.max_out_axons,
                     "max_syn_bits": lim.max_syn_bits},
             inputs=inputs, source=self.source, source_worker=self.source_worker, barrier_only=self.barrier_only,
-            step_timeout_s=self.step_timeout_s,
+            step_timeout_s=self.step_timeout_s, barrier_timeout_s=self.startup_timeout_s + self.ready_timeout_s,
             trace_dir=None if self.out_dir is None or self.barrier_only else str(self.out_dir.resolve()),
             manifest=self.manifest, tap=self.tap,
         )  # fmt: skip
@@ -257,6 +264,8 @@ class Launcher:
             psub = session.declare_subscriber(keys.progress(self.run_id),
                                               lambda s: events.put(("progress", s.payload.to_bytes())))  # fmt: skip
             members = Membership(session, self.run_id, lambda who, p: events.put(("member", who, p)))
+            building = Membership(session, self.run_id, lambda who, p: events.put(("building", who, p)),
+                                  key=keys.building)  # fmt: skip
             qbl = session.declare_queryable(keys.job(self.run_id), on_query)
             members.join(keys.LAUNCHER)
             try:
@@ -288,6 +297,7 @@ class Launcher:
             finally:
                 self._reap(procs, grace_s=0.0)
                 qbl.undeclare()
+                building.close()
                 members.close()
                 psub.undeclare()
                 rsub.undeclare()
@@ -302,9 +312,11 @@ class Launcher:
         results: dict[int, WorkerResult] = {}
         gone: dict[int, str] = {}
         errors: list[str] = []
-        joined: set[int] = set()
+        arrived: set[int] = set()  # have the job (building token): their startup is over
+        joined: set[int] = set()  # built and subscribed (alive token)
         aborted_at: float | None = None
         start_deadline = time.monotonic() + self.startup_timeout_s
+        ready_deadline = start_deadline + self.ready_timeout_s
         grace = 2 * self.lease_ms / 1000 + 5.0
 
         def fail(msg: str) -> None:
@@ -316,6 +328,11 @@ class Launcher:
                 session.put(keys.control(self.run_id), control.command("abort", msg),
                             congestion_control=zenoh.CongestionControl.BLOCK)  # fmt: skip
 
+        def lose(w: int, msg: str) -> None:
+            """Worker w is gone or given up on: the run fails, with where a spawned one was (its log)."""
+            gone[w] = msg
+            fail(msg + (self._stacks(procs[w], logs / f"worker-{w}.log") if w in procs else ""))
+
         while True:
             pending = [w for w in range(self.n) if w not in results and w not in gone]
             if not pending:
@@ -326,12 +343,13 @@ class Launcher:
                     gone[w] = f"worker {w}: no result within {grace:.0f} s of the abort"
                     errors.append(gone[w])
                 break
-            if now > start_deadline and len(joined) < self.n:
-                missing = sorted(set(range(self.n)) - joined)
-                for w in missing:
-                    gone[w] = f"worker {w} did not join within {self.startup_timeout_s} s"
-                fail(f"workers {missing} did not join run {self.run_id} within {self.startup_timeout_s} s")
-                continue
+            for w in pending:
+                if now > start_deadline and w not in arrived | joined:
+                    lose(w, f"worker {w} did not get the job of run {self.run_id} within {self.startup_timeout_s} s "
+                            "(never reached the launcher)")  # fmt: skip
+                elif now > ready_deadline and w not in joined:
+                    lose(w, f"worker {w} got the job of run {self.run_id} but was not ready within "
+                            f"{self.ready_timeout_s} s more (still building its actors)")  # fmt: skip
             try:
                 ev = events.get(timeout=0.05)
             except queue.Empty:
@@ -353,20 +371,36 @@ class Launcher:
             elif ev is not None and ev[0] == "signal":
                 self.interrupted = True
                 fail(f"interrupted by {ev[1]} at the launcher")
-            elif ev is not None and ev[0] == "member":
+            elif ev is not None and ev[0] in ("member", "building"):
                 who, present = ev[1], ev[2]
                 if who.isdecimal() and int(who) < self.n:
                     w = int(who)
                     if present:
-                        joined.add(w)
-                    elif w not in results and w not in gone:
+                        (joined if ev[0] == "member" else arrived).add(w)
+                    elif w in results or w in gone:
+                        pass
+                    elif ev[0] == "member":
                         gone[w] = lost_message(w, self.placement)
                         fail(gone[w])
-            for k, p in procs.items():
+                    elif w not in joined:  # it vanished before it was ready
+                        lose(w, f"worker {w} lost while building its actors (its building token vanished)")
+            for k, p in procs.items() if ev is None else ():  # the tokens' events first: theirs say more
                 if p.poll() is not None and k not in results and k not in gone:
-                    gone[k] = f"worker {k} (pid {p.pid}) exited with code {p.returncode} before reporting"
-                    fail(gone[k] + _tail(logs / f"worker-{k}.log"))
+                    lose(k, f"worker {k} (pid {p.pid}) exited with code {p.returncode} before reporting")
         return results, errors, gone
+
+    @staticmethod
+    def _stacks(proc: subprocess.Popen, log_file: Path) -> str:
+        """The end of a spawned worker's log; a live one is first asked for its threads' stacks (SIGUSR1:
+        faulthandler, cli/worker.py), so a worker that is late says where it is."""
+        if proc.poll() is None:
+            try:
+                proc.send_signal(signal.SIGUSR1)
+            except OSError:
+                pass
+            time.sleep(0.5)
+            return _tail(log_file, 40)
+        return _tail(log_file)
 
     def _reap(self, procs: dict[int, subprocess.Popen], grace_s: float) -> None:
         deadline = time.monotonic() + grace_s

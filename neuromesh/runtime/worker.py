@@ -3,12 +3,13 @@
 Life of a worker (keys in docs/wire.md):
 
 1. open its zenoh session; subscribe to the run's control key and to the members' liveliness;
-2. fetch the job from the launcher's queryable (retrying until the launcher is reachable), rebuild
+2. fetch the job from the launcher's queryable (retrying until the launcher is reachable, for at most
+   ``startup_timeout_s``), declare its ``building`` token (the launcher now knows it arrived), rebuild
    the network from the shipped file, map it (the mapper is deterministic: every worker computes the
-   launcher's mapping, and checks the core count), make the plan and build *its* actors with the
-   engine's own ``build_actors``;
+   launcher's mapping, and checks the core count), make the plan, build *its* actors with the
+   engine's own ``build_actors`` and load their kernels (compile them, on a fresh install);
 3. declare the spike subscriber (inside ``ZenohTransport``), then its liveliness token, then wait for
-   every other member's token: the start barrier;
+   every other member's token, for at most the job's ``barrier_timeout_s``: the start barrier;
 4. step; stop early on the first failure: a member's token vanishing (crash, SIGSTOP, link down, with
    the worker, its cores and the last completed step in the message), a conflicting envelope, an
    abort from the launcher, no progress for ``step_timeout_s``;
@@ -116,6 +117,7 @@ class Worker:
         self.actors: list = []
         self.state = "starting"  # starting -> running -> reported
         self._closed = False  # set when the session is closing: zenoh's threads then post nothing more
+        self._building = None  # the building token, declared once the job is here
 
     # ------------------------------------------------------------------ events (loop thread)
     def _fail(self, exc: BaseException) -> None:
@@ -176,6 +178,8 @@ class Worker:
                 self._closed = True
                 if self.transport is not None:
                     self.transport.close()
+                if self._building is not None:
+                    self._building.undeclare()
                 members.close()
                 ctl.undeclare()
 
@@ -206,6 +210,8 @@ class Worker:
         except (MeshAbort, ControlError) as e:
             log.error("worker %d: %s", me, e)
             return EXIT_NO_JOB
+        self._building = session.liveliness().declare_token(keys.building(o.run, me))
+        t_job = time.perf_counter()
         log.info("worker %d: job for run %s (%d workers, %d steps)", me, o.run, job.n_workers, job.steps)
         loop = asyncio.get_running_loop()
         net = netfile.from_bytes(job.network, "the job's network")
@@ -246,15 +252,16 @@ class Worker:
 
         members.join(me)
         parts = {a: b.n_parts for a, b in built.batches.items()}
-        log.info("worker %d: built actors %s (parts per batch %s); waiting for the other members", me, mine, parts)
+        log.info("worker %d: built actors %s (parts per batch %s) in %.1f s; waiting for the other members", me,
+                 mine, parts, time.perf_counter() - t_job)  # fmt: skip
         want = {str(w) for w in range(job.n_workers)} | {keys.LAUNCHER}
-        missing = await self._wait_members(members, want)
+        missing = await self._wait_members(members, want, job.barrier_timeout_s)
         error: BaseException | None = None
         wall = cpu = 0.0
-        if missing:
-            error = MeshAbort(f"members {sorted(missing)} did not join within {o.startup_timeout_s} s")
-        elif self._failure.done():
+        if self._failure.done():  # the launcher's abort (it names who was late) or a peer lost
             error = self._failure.result()
+        elif missing:
+            error = MeshAbort(f"members {sorted(missing)} were not ready within {job.barrier_timeout_s} s")
         else:
             self.state = "running"
             log.info("worker %d: every member is here; stepping", me)
@@ -292,9 +299,9 @@ class Worker:
             log.warning("worker %d: no stop from the launcher within %s s; leaving", me, o.stop_timeout_s)
         return EXIT_OK if error is None else EXIT_FAILED
 
-    async def _wait_members(self, members: Membership, want: set[str]) -> set[str]:
+    async def _wait_members(self, members: Membership, want: set[str], timeout_s: float) -> set[str]:
         """The start barrier: every member's token seen (returns those missing at the deadline)."""
-        deadline = time.monotonic() + self.o.startup_timeout_s
+        deadline = time.monotonic() + timeout_s
         while not want <= members.present and time.monotonic() < deadline and not self._failure.done():
             await asyncio.sleep(0.005)
         return want - members.present

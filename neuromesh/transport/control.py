@@ -25,7 +25,7 @@ from ..mapping import CoreLimits
 from ..trace.frames import pack_array, unpack_array
 from ..trace.records import Chunk, Part
 
-JOB_VERSION = 1
+JOB_VERSION = 2
 RESULT_VERSION = 1
 COMMANDS = ("abort", "stop")
 
@@ -50,7 +50,7 @@ _JOB_TYPES: dict[str, tuple] = {
     "run": (str,), "n_workers": (int,), "steps": (int,), "network": (bytes,), "network_hash": (str,),
     "placement": (list,), "batching": (str,), "limits": (dict,), "inputs": (list, None), "source": (str, None),
     "source_worker": (int,), "barrier_only": (bool,), "step_timeout_s": (int, float), "trace_dir": (str, None),
-    "manifest": (dict, None), "tap": (bool,),
+    "manifest": (dict, None), "tap": (bool,), "barrier_timeout_s": (int, float),
 }  # fmt: skip
 
 
@@ -99,8 +99,9 @@ def _check_job(d: dict) -> None:
                            "are out of range")  # fmt: skip
     if not all(type(w) is int and 0 <= w < n for w in d.get("placement", [])):
         raise ControlError(f"job: placement must list a worker in [0, {n}) for each core")
-    if not 0 < d.get("step_timeout_s", 1.0) < float("inf"):
-        raise ControlError(f"job: step_timeout_s must be a positive number, got {d['step_timeout_s']!r}")
+    for name in ("step_timeout_s", "barrier_timeout_s"):
+        if not 0 < d.get(name, 1.0) < float("inf"):
+            raise ControlError(f"job: {name} must be a positive number, got {d[name]!r}")
     try:
         CoreLimits(**d.get("limits", {}))
     except (TypeError, ValueError) as e:
@@ -125,6 +126,10 @@ class Job:
     trace_dir: str | None = None  # the run directory (shared file system) where workers write trace files
     manifest: dict | None = None
     tap: bool = False
+    # how long a worker waits at the start barrier for the others by itself: the launcher's whole start
+    # budget (startup + ready timeouts, counted from before any worker had the job), so the launcher,
+    # which names the worker that is late, always judges first
+    barrier_timeout_s: float = 660.0
 
     def core_limits(self) -> CoreLimits:
         return CoreLimits(**self.limits)

@@ -2,6 +2,7 @@
 
     neuromesh/<run>/spikes/<dst>/<src>   spike envelope from worker <src> to worker <dst>, one per step
     neuromesh/<run>/spikes/<dst>/wake    session-local only: interrupts worker <dst>'s blocked wait
+    neuromesh/<run>/building/<k>         liveliness token of worker k from the moment it has the job
     neuromesh/<run>/alive/<who>          liveliness token of worker <who> (an integer) or of the launcher
     neuromesh/<run>/job                  queryable (launcher): the network file and the run's settings
     neuromesh/<run>/result/<k>           worker k's result (probes, counters, statistics), put once
@@ -38,6 +39,10 @@ def spikes(run: str, dst: int | str, src: int | str) -> str:
 
 def alive(run: str, who: int | str) -> str:
     return f"{run_prefix(run)}/alive/{who}"
+
+
+def building(run: str, k: int | str) -> str:
+    return f"{run_prefix(run)}/building/{k}"
 
 
 def job(run: str) -> str:
