@@ -49,19 +49,39 @@ def test_workers_give_the_same_spikes_as_one_process(one, gateway_process, threa
 
 
 def test_realtime_pacing_follows_the_clock_and_changes_nothing():
-    free = run_slam("2", 0, 0.6, correct_after_s=0.3)
-    paced = run_slam("2", 0, 0.6, correct_after_s=0.3, realtime=True)
-    assert paced.wall_s >= 0.6 * 0.98  # one step per millisecond of wall clock, no faster
+    free = run_slam("2", 0, 1.2, correct_after_s=0.3)
+    done = [0]  # the last step of each block the one process stepped
+    paced = run_slam("2", 0, 1.2, correct_after_s=0.3, realtime=True, on_step=done.append)
+    assert paced.wall_s >= 1.2 * 0.98  # one step per millisecond of wall clock, no faster
     assert free.metrics["gateway"]["realtime_lag_max_ms"] == 0  # not paced: nothing measured
     assert paced.metrics["gateway"]["realtime_lag_end_ms"] < 100
+    # paced, the gateway and the network still take blocks (fused) of at most 10 ms of steps; the weight
+    # probe, sampled every 12 steps, cuts every other one to 2
+    assert done[-1] == 1200 and set(np.diff(done)) == {10, 2}, done
+
     # a mesh slower than real time (here 3 ms a step over 300 steps) ends ~0.6 s behind the clock
-    slow = run_slam("2", 0, 0.3, correct_after_s=0.3, realtime=True, on_step=lambda t: time.sleep(0.003))
+    def slow_mesh(t, last=[0]):  # noqa: B006 (the steps of the block just stepped, at 3 ms each)
+        time.sleep(0.003 * (t - last[0]))
+        last[0] = t
+
+    slow = run_slam("2", 0, 0.3, correct_after_s=0.3, realtime=True, on_step=slow_mesh)
     g = slow.metrics["gateway"]
     assert 500 < g["realtime_lag_end_ms"] <= g["realtime_lag_max_ms"] and lag_line(g).startswith("behind real time")
     assert lag_line(paced.metrics["gateway"]).startswith("kept real time")
     for g in ("hd", "ol", "bi"):
         np.testing.assert_array_equal(free.result[f"{g}:spikes"].spike_steps, paced.result[f"{g}:spikes"].spike_steps)
         np.testing.assert_array_equal(free.result[f"{g}:spikes"].spike_ids, paced.result[f"{g}:spikes"].spike_ids)
+
+
+def test_a_paced_run_steps_on_one_thread_unless_told(monkeypatch):
+    """Paced by the clock, a second thread would only spin between blocks (docs/ros.md, "Pacing")."""
+    import nets.slam.run as run_module
+
+    seen, real = [], run_module.run_local
+    monkeypatch.setattr(run_module, "run_local", lambda *a, **kw: seen.append(kw["threads"]) or real(*a, **kw))
+    for kw in ({"realtime": True}, {"realtime": True, "threads": 2}, {}):
+        run_slam("2", 0, 0.2, correct_after_s=0.1, **kw)
+    assert seen == [1, 2, None]
 
 
 def test_realtime_on_workers_is_paced_by_a_gateway_process(tmp_path, capsys):

@@ -110,13 +110,17 @@ def run_slam(
     gateway then encodes the whole (recorded) input first and ships it with the job, or, with
     ``gateway_process``, runs in one more process of its own that publishes the spikes step by step
     (paced by the wall clock with ``realtime``). ``threads``: how many threads step the network in one
-    process (default: the machine's cores), or in each worker process (default 1); the spikes do not
-    depend on it. ``stop``: in one process, a request (e.g. Ctrl-C on a live run) ends the run early and
-    it is decoded up to there. On a mesh the launcher handles Ctrl-C itself (the workers are aborted and
-    report what they ran); given ``stop``, such a run is decoded up to the last step every worker
-    completed (``stop.at``) instead of raising MeshError.
+    process (default: the machine's cores; 1 when paced by the clock, live or ``realtime``), or in each
+    worker process (default 1); the spikes do not depend on it. ``stop``: in one process, a request (e.g.
+    Ctrl-C on a live run) ends the run early and it is decoded up to there. On a mesh the launcher handles
+    Ctrl-C itself (the workers are aborted and report what they ran); given ``stop``, such a run is
+    decoded up to the last step every worker completed (``stop.at``) instead of raising MeshError.
     """
     environment = None if env is None else load_environment(env)
+    if threads is None and (realtime or live is not None):
+        # paced, one thread keeps real time ~10x over, and a second one only waits for the next block,
+        # spinning: 1.2 CPU-seconds a robot second on two threads against 0.26 on one (env 2, 10 s)
+        threads = 1
     if live is not None:
         if duration is None:
             raise ValueError("a live run needs a duration")

@@ -51,8 +51,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="worker processes on a loopback zenoh mesh (default 1: this process)")  # fmt: skip
     parser.add_argument("--threads", type=int, default=None,
                         help="threads stepping the network in this process (default: numba's thread count, i.e. "
-                             "this machine's cores) or, with --workers, in each worker (default 1); same results "
-                             "whatever the count")  # fmt: skip
+                             "this machine's cores; 1 with --realtime) or, with --workers, in each worker (default "
+                             "1); same results whatever the count")  # fmt: skip
     parser.add_argument("--gateway-process", action="store_true",
                         help="run the sensor gateway in a process of its own, publishing into the mesh")  # fmt: skip
     parser.add_argument("--realtime", action="store_true",

@@ -300,32 +300,49 @@ class SensorGateway:
 
 
 class GatewaySource(Source):
-    """The gateway as the mesh's input actor. With ``realtime``, step t is not encoded before the wall
-    clock reaches the start time + t·dt, so the mesh follows a live robot instead of running ahead of
-    the data it has not received yet (free-running otherwise, e.g. for recordings)."""
+    """The gateway as the mesh's input actor. With ``realtime``, no step is encoded before the wall clock
+    reaches its time (the start time + t·dt), so the mesh follows a live robot instead of running ahead of
+    the data it has not received yet (free-running otherwise, e.g. for recordings).
 
-    def __init__(self, mapping: Mapping, n_gids: int, gateway: SensorGateway, realtime: bool = False):
+    Paced, it still hands a fused batch (one process) blocks, of at most ``block_s`` (10 ms) of steps, each
+    encoded once its last step is due. Stepping one step at a time paid the mesh's Python cost every
+    millisecond and ran below real time here (880-999 steps/s, `neuromesh gateway --ros2`); a block pays
+    it once. The price is latency: a block's first step is encoded up to ``block_s`` after its time, and a
+    sample that arrives up to that late still counts for the steps it is stamped in. On a mesh of
+    processes the source steps one step at a time (``spikes_for``)."""
+
+    def __init__(self, mapping: Mapping, n_gids: int, gateway: SensorGateway, realtime: bool = False,
+                 block_s: float = 0.01):  # fmt: skip
         super().__init__(mapping, n_gids)
+        if not (block_s > 0 and np.isfinite(block_s)):
+            raise ValueError(f"GatewaySource.block_s must be a positive number of seconds, got {block_s}")
         self.gateway, self.realtime = gateway, realtime
-        self.can_block = not realtime
+        if realtime:
+            self.max_block = max(1, int(round(block_s / gateway.config.dt)))
         self._start: float | None = None
 
+    def _pace(self, t: int) -> None:
+        """Wait until step t is due, and count how late it is encoded."""
+        now = time.monotonic()
+        if self._start is None:
+            self._start = now - t * self.gateway.config.dt
+            if isinstance(self.gateway.rec, LiveStreams):  # live stamps are wall-clock: start with the mesh
+                self.gateway.t0 = time.time() - t * self.gateway.config.dt
+        due = self._start + t * self.gateway.config.dt
+        if due > now:
+            time.sleep(due - now)
+        c, lag_ms = self.gateway.counters, max(0, round((now - due) * 1000))
+        c["realtime_lag_end_ms"], c["realtime_lag_max_ms"] = lag_ms, max(lag_ms, c["realtime_lag_max_ms"])
+
     def block(self, t0: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        if self.realtime:
+            self._pace(t0 + n - 1)
         ptr, gids = self.gateway.gids_block(t0, n)
         return ptr, self.lut[gids]
 
     def spikes_for(self, t: int) -> np.ndarray:
         if self.realtime:
-            now = time.monotonic()
-            if self._start is None:
-                self._start = now - t * self.gateway.config.dt
-                if isinstance(self.gateway.rec, LiveStreams):  # live stamps are wall-clock: start with the mesh
-                    self.gateway.t0 = time.time() - t * self.gateway.config.dt
-            due = self._start + t * self.gateway.config.dt
-            if due > now:
-                time.sleep(due - now)
-            c, lag_ms = self.gateway.counters, max(0, int((now - due) * 1000))
-            c["realtime_lag_end_ms"], c["realtime_lag_max_ms"] = lag_ms, max(lag_ms, c["realtime_lag_max_ms"])
+            self._pace(t)
         return self.gateway.gids_at(t)
 
     def stats(self) -> dict[str, int]:

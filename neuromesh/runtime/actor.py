@@ -87,7 +87,7 @@ class Actor:
         self.barrier_wait_s = 0.0
         self.packets_sent = 0
         self.bytes_sent = 0  # spike payload sent to other actors: 4 bytes per axon id (framing not included)
-        # fusion: a batch whose only neighbour is an input source that knows its input ahead (see run_fused)
+        # fusion: a batch whose only neighbour is an input source that gives blocks of steps (see run_fused)
         self.fused_source = None
         self.on_block: Callable[[int, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray], None] | None = None
         self.block_limit: Callable[[int], int] | None = None  # last step a block may end on, given its first
@@ -133,10 +133,11 @@ class Actor:
                 self.progress(t)
 
     async def run_fused(self, n_steps: int) -> None:
-        """The same steps as ``run``, for a batch fed by a source alone: the source's packets are a pure
-        function of the step, so the batch pulls them a block at a time and steps the whole block in one
-        compiled call, with no packets, barrier or Python in between. Bit-identical to ``run``
-        (tests/test_engine_vs_reference.py runs both)."""
+        """The same steps as ``run``, for a batch fed by a source alone: the source needs nothing from the
+        mesh, so the batch pulls its input a block at a time (at most ``block_limit``: a probe's sample, a
+        paced source's ``max_block``) and steps the whole block in one compiled call, with no packets,
+        barrier or Python in between. Bit-identical to ``run`` (tests/test_engine_vs_reference.py runs
+        both)."""
         src, unit = self.fused_source, self.unit
         t, last = self.first_step, self.first_step + n_steps - 1
         spk_ptr = np.zeros(BLOCK + 1, np.int64)

@@ -224,15 +224,15 @@ def build_actors(
 
 def _fuse(mapping: Mapping, plan: Plan, actors: list[Actor], recorders: list[BatchRecorder]) -> None:
     """Fuse the input source and the batch it feeds when that batch is the only one (it has no neighbour
-    but the source) and the source knows its input ahead (see Actor.run_fused); the source actor then has
-    nothing left to do. A network without inputs fuses with an empty source."""
+    but the source) and the source gives blocks (``block``: see Actor.run_fused; ``max_block`` caps them);
+    the source actor then has nothing left to do. A network without inputs fuses with an empty source."""
     by_id = {a.id: (a, r) for a, r in zip(actors, recorders, strict=True)}
     s = plan.source
     cores = [a for a in range(plan.n_actors) if a != s]
     if len(cores) != 1 or cores[0] not in by_id:
         return
     (b,) = cores
-    if s is not None and (s not in by_id or not getattr(by_id[s][0].unit, "can_block", False)):
+    if s is not None and (s not in by_id or not hasattr(by_id[s][0].unit, "block")):
         return
     if set(plan.neighbours[b]) - {s}:
         return
@@ -246,9 +246,11 @@ def _fuse(mapping: Mapping, plan: Plan, actors: list[Actor], recorders: list[Bat
             src_rec.record_block(t0 - 1, k, in_ptr, in_src)  # the source records its spikes at their own step
         batch_rec.record_block(t0, k, spk_ptr, spk_out)
 
+    cap = getattr(source, "max_block", None)
+
     def limit(t: int) -> int:
         due = batch_rec.next_due(t) if src_rec is None else min(batch_rec.next_due(t), src_rec.next_due(t - 1) + 1)
-        return int(min(due, 2**62))
+        return int(min(due, 2**62 if cap is None else t + cap - 1))
 
     batch_actor.fused_source = source
     batch_actor.on_block = on_block

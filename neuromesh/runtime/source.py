@@ -61,7 +61,7 @@ class Source:
         """Gids of the input neurons that spike at step t."""
         raise NotImplementedError
 
-    can_block = True  # a source that knows its input ahead of time (not one paced by a live clock)
+    max_block: int | None = None  # the most steps it gives at once (None: any; a source paced by the clock: few)
 
     def stats(self) -> dict[str, int]:
         """Counters the source keeps (a gateway's input checks), reported with its worker's result."""

@@ -1,0 +1,84 @@
+"""The gateway paced by the wall clock (GatewaySource(realtime=True)) against a fake clock: a block is
+encoded once its last step is due and not before, blocks are at most ``block_s`` long, the lag counters
+say how late a slow mesh encoded; the spikes are those of the free-running gateway."""
+
+import numpy as np
+import pytest
+
+import neuromesh.gateway.gateway as gateway_module
+from neuromesh.flat import flatten
+from neuromesh.gateway.gateway import GatewayConfig, GatewaySource, SensorGateway
+from neuromesh.mapping import map_network
+from tests.test_gateway import BINS, _net, _rec
+
+DT = 0.001
+
+
+class FakeClock:
+    """time.monotonic / time.time / time.sleep of the gateway module: sleeping advances the clock."""
+
+    def __init__(self):
+        self.now, self.slept = 1000.0, []
+
+    def monotonic(self) -> float:
+        return self.now
+
+    def time(self) -> float:
+        return 1.7e9 + self.now
+
+    def sleep(self, s: float) -> None:
+        self.slept.append(s)
+        self.now += s
+
+
+@pytest.fixture
+def clock(monkeypatch):
+    c = FakeClock()
+    monkeypatch.setattr(gateway_module, "time", c)
+    return c
+
+
+def _source(realtime=True, **kw):
+    net = _net()
+    rec = _rec(odom_t=np.arange(0, 0.06, 0.01), odom_omega=np.full(6, 2.0))
+    gw = SensorGateway(net, rec, BINS, GatewayConfig(dt=DT))
+    return GatewaySource(map_network(flatten(net)), net.n_gids, gw, realtime=realtime, **kw)
+
+
+def test_a_block_waits_for_its_last_step_and_the_lag_is_counted(clock):
+    src, free = _source(), _source(realtime=False)
+    assert src.max_block == 10 and free.max_block is None
+    t0 = clock.now
+    got = [src.block(1, 10)]  # the first block starts the clock: step 10 is due now
+    assert clock.slept == []
+    got.append(src.block(11, 10))  # step 20 is due 10 ms later
+    assert clock.slept == [pytest.approx(0.010)] and clock.now == pytest.approx(t0 + 0.010)
+    assert src.stats()["realtime_lag_max_ms"] == 0
+    clock.now += 0.050  # the mesh took 50 ms over the next block: step 30 is encoded 40 ms late
+    got.append(src.block(21, 10))
+    assert len(clock.slept) == 1
+    assert (src.stats()["realtime_lag_end_ms"], src.stats()["realtime_lag_max_ms"]) == (40, 40)
+    got.append(src.block(31, 5))  # due 5 ms after step 30, encoded at once: 35 ms late
+    assert (src.stats()["realtime_lag_end_ms"], src.stats()["realtime_lag_max_ms"]) == (35, 40)
+    want = [free.block(t, n) for t, n in ((1, 10), (11, 10), (21, 10), (31, 5))]
+    assert sum(len(ids) for _, ids in want) > 10  # not vacuous: the speed cells fire
+    for (p, ids), (q, jds) in zip(got, want, strict=True):
+        np.testing.assert_array_equal(p, q)
+        np.testing.assert_array_equal(ids, jds)
+
+
+def test_single_steps_on_a_mesh_wait_for_their_own_time(clock):
+    src = _source()
+    t0 = clock.now
+    src.spikes_for(5)
+    src.spikes_for(6)
+    src.spikes_for(9)
+    assert clock.slept == [pytest.approx(0.001), pytest.approx(0.003)] and clock.now == pytest.approx(t0 + 0.004)
+
+
+def test_the_block_length_follows_block_s_and_bad_values_are_refused():
+    assert _source(block_s=0.025).max_block == 25
+    assert _source(block_s=0.0001).max_block == 1
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="block_s must be a positive number of seconds"):
+            _source(block_s=bad)
