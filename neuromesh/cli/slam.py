@@ -118,10 +118,11 @@ def run(args: argparse.Namespace) -> int:
         print("  the gateway runs in a process of its own, pacing the mesh (--realtime)", file=sys.stderr)
     steps_hint = int(round(robot_s / 0.001))
     progress = Progress(steps_hint, enabled=not args.quiet)
-    if not args.quiet and args.workers == 1 and not args.gateway_process:
-        print("  loading the compiled kernels (the first run after an install compiles them: under a minute)",
-              file=sys.stderr, flush=True)  # fmt: skip
     one_process = args.workers == 1 and not args.gateway_process
+    if not args.quiet:  # the first run after an install compiles the kernels: 50-65 s here, twice that at times
+        print("  loading the compiled kernels (the first run after an install compiles them: a minute or two)"
+              if one_process else f"  starting {args.workers + args.gateway_process} worker processes (after an "
+              "install the first compiles the kernels: a minute or two)", file=sys.stderr, flush=True)  # fmt: skip
     # Ctrl-C ends the run early, scored up to there: in one process at a step every actor reaches; on a mesh
     # the launcher's own handling aborts the workers, and what every one of them completed is kept
     stop = EarlyStop()
