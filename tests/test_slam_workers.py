@@ -58,6 +58,9 @@ def test_realtime_pacing_follows_the_clock_and_changes_nothing():
     # paced, the gateway and the network still take blocks (fused) of at most 10 ms of steps; the weight
     # probe, sampled every 12 steps, cuts every other one to 2
     assert done[-1] == 1200 and set(np.diff(done)) == {10, 2}, done
+    done = [0]  # blocks of 4 ms asked for, cut by the weight probe sampled every 5 steps
+    run_slam("2", 0, 0.5, correct_after_s=0.3, realtime=True, on_step=done.append, block_s=0.004)
+    assert done[-1] == 500 and set(np.diff(done)) == {4, 1}, done
 
     # a mesh slower than real time (here 3 ms a step over 300 steps) ends ~0.6 s behind the clock
     def slow_mesh(t, last=[0]):  # noqa: B006 (the steps of the block just stepped, at 3 ms each)

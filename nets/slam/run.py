@@ -98,6 +98,7 @@ def run_slam(
     on_step: Callable[[int], None] | None = None,
     threads: int | None = None,
     stop: EarlyStop | None = None,
+    block_s: float = 0.01,
 ) -> SlamRun:
     """Simulate ``env`` (or take ``recording``, e.g. from a ROS bag, its first ``duration`` seconds if
     given; ``env`` is then optional and only used to score the map), run the network, decode and score it.
@@ -115,6 +116,8 @@ def run_slam(
     Ctrl-C on a live run) ends the run early and it is decoded up to there. On a mesh the launcher handles
     Ctrl-C itself (the workers are aborted and report what they ran); given ``stop``, such a run is
     decoded up to the last step every worker completed (``stop.at``) instead of raising MeshError.
+    ``block_s``: paced in one process, the most time a block of steps covers (GatewaySource): the input's
+    latency, against the Python cost paid once a block.
     """
     environment = None if env is None else load_environment(env)
     if threads is None and (realtime or live is not None):
@@ -195,8 +198,8 @@ def run_slam(
             stop.at = result.steps
     else:
         kw = {"trace_dir": trace_dir} if trace_dir is not None else {}
-        result = run_local(net, steps, source=lambda m: GatewaySource(m, net.n_gids, gateway, realtime=spec.realtime),
-                           on_step=on_step, threads=threads, stop=stop, **kw)  # fmt: skip
+        paced = lambda m: GatewaySource(m, net.n_gids, gateway, realtime=spec.realtime, block_s=block_s)  # noqa: E731
+        result = run_local(net, steps, source=paced, on_step=on_step, threads=threads, stop=stop, **kw)
     total = time.perf_counter() - t_wall
     cpu = getattr(result, "cpu_s", None) or (time.process_time() - t_cpu)  # a mesh reports all its workers
     if live is not None:

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from . import POSITIVE, check_out_dir
 
-RANGES = {"duration": POSITIVE, "domain": 0}
+RANGES = {"duration": POSITIVE, "domain": 0, "block_ms": POSITIVE}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -42,6 +42,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--truth-topic", default=None, help="a pose topic to score the heading against")
     parser.add_argument("--truth-type", default="nav_msgs/msg/Odometry")
     parser.add_argument("--no-visual", action="store_true", help="odometry only: no visual correction")
+    parser.add_argument("--block-ms", type=float, default=10.0,
+                        help="the most milliseconds of steps encoded and stepped at once (default 10): the input's "
+                             "latency, against the cost paid once a block")  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -80,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"neuromesh gateway: listening on ROS 2 domain {args.domain} ({args.mode}), running "
               f"{args.duration:g} s (Ctrl-C ends it early and keeps what ran)", file=sys.stderr)  # fmt: skip
         run_ = run_slam(None, duration=args.duration, live=streams, visual=not args.no_visual, record_all=True,
-                        on_step=progress, stop=stop)  # fmt: skip
+                        on_step=progress, stop=stop, block_s=args.block_ms / 1000)  # fmt: skip
         ros = {"delivered": dict(source.delivered), "drops": source.drops}
     progress.done()
     args.out.mkdir(parents=True, exist_ok=True)

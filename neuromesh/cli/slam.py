@@ -28,7 +28,7 @@ from . import POSITIVE, check_out_dir
 from .interrupt import ctrl_c_stops
 from .progress import Progress, lag_line
 
-RANGES = {"seed": 0, "duration": POSITIVE, "workers": 1, "threads": 1, "omega": POSITIVE}
+RANGES = {"seed": 0, "duration": POSITIVE, "workers": 1, "threads": 1, "omega": POSITIVE, "block_ms": POSITIVE}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -53,6 +53,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="threads stepping the network in this process (default: numba's thread count, i.e. "
                              "this machine's cores; 1 with --realtime) or, with --workers, in each worker (default "
                              "1); same results whatever the count")  # fmt: skip
+    parser.add_argument("--block-ms", type=float, default=10.0,
+                        help="with --realtime in one process: the most milliseconds of steps encoded and stepped at "
+                             "once (default 10; the input's latency, against the cost paid once a block)")  # fmt: skip
     parser.add_argument("--gateway-process", action="store_true",
                         help="run the sensor gateway in a process of its own, publishing into the mesh")  # fmt: skip
     parser.add_argument("--realtime", action="store_true",
@@ -131,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
             run_ = run_slam(env, args.seed, duration, sim=sim, visual=not args.no_visual, record_all=True,
                             recording=recording, trace_dir=args.out if args.trace else None, on_step=progress,
                             workers=args.workers, gateway_process=args.gateway_process, realtime=args.realtime,
-                            threads=args.threads, stop=stop)  # fmt: skip
+                            threads=args.threads, stop=stop, block_s=args.block_ms / 1000)  # fmt: skip
     except PlacementError as e:  # more workers than the network has cores: refused before any process starts
         progress.done()
         print(f"neuromesh slam: --workers {args.workers}: {e}", file=sys.stderr)
