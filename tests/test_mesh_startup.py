@@ -55,3 +55,11 @@ def test_a_worker_stuck_building_is_given_up_with_its_stack():
     assert "in slow_seed4_source" in first, first  # its stack, from its log: where it was stuck
     assert took < STARTUP_S + 30, f"{took:.1f} s"
     assert processes_of(e.value.result.run_id) == []  # killed after the grace
+
+
+@pytest.mark.parametrize("name", ["step_timeout_s", "startup_timeout_s", "ready_timeout_s"])
+@pytest.mark.parametrize("bad", [0, -1.0, float("nan"), float("inf"), True, "60"])
+def test_a_timeout_that_is_not_a_positive_number_is_refused_before_any_worker_starts(name, bad):
+    net, _, steps, limits = _setup(4)
+    with pytest.raises(ValueError, match=f"{name} must be a positive number of seconds, got"):
+        run_processes(net, steps, workers=2, limits=limits, **{name: bad})

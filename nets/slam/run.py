@@ -198,8 +198,8 @@ def run_slam(
             stop.at = result.steps
     else:
         kw = {"trace_dir": trace_dir} if trace_dir is not None else {}
-        paced = lambda m: GatewaySource(m, net.n_gids, gateway, realtime=spec.realtime, block_s=block_s)  # noqa: E731
-        result = run_local(net, steps, source=paced, on_step=on_step, threads=threads, stop=stop, **kw)
+        gateway_source = lambda m: GatewaySource(m, net.n_gids, gateway, realtime=spec.realtime, block_s=block_s)  # noqa: E731
+        result = run_local(net, steps, source=gateway_source, on_step=on_step, threads=threads, stop=stop, **kw)
     total = time.perf_counter() - t_wall
     cpu = getattr(result, "cpu_s", None) or (time.process_time() - t_cpu)  # a mesh reports all its workers
     if live is not None:
