@@ -197,7 +197,7 @@ def test_blocks_equal_single_steps_on_a_simulated_run():
     p = SlamParams()
     rec = simulate("3", SimConfig(duration=1.5), seed=2)
     net = build_slam_network(p)
-    cfg = gateway_config(p, 1500, correct_after=700)
+    cfg = gateway_config(p, 1500, correct=[(300, 700), (1000, 1500)])  # two windows: two pulses on one group
     a, b = SensorGateway(net, rec, p.bins, cfg), SensorGateway(net, rec, p.bins, cfg)
     single = [a.gids_at(t) for t in range(1, 1501)]
     rng = np.random.default_rng(0)

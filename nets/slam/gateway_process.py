@@ -14,12 +14,14 @@ import json
 import os
 from dataclasses import asdict, dataclass
 
+import numpy as np
+
 from neuromesh.gateway.depth import DepthBins
 from neuromesh.gateway.gateway import GatewaySource, SensorGateway
 from neuromesh.gateway.recording import Recording
 from neuromesh.mapping import Mapping
 
-from .net.build import build_slam_network, gateway_config, prime_speed_encoder
+from .net.build import build_slam_network, correction_windows, gateway_config, prime_speed_encoder
 from .net.params import SlamParams
 
 ENV = "NEUROMESH_SLAM_GATEWAY"
@@ -36,7 +38,7 @@ class GatewaySpec:
     steps: int
     t0: float
     initial_heading: float
-    correct_after: int
+    correct_after: int  # steps of a place's first turn(s), after which the correction is on there
     realtime: bool = False
     recording: str | None = None  # path of the saved Recording (worker processes)
 
@@ -47,7 +49,9 @@ class GatewaySpec:
 
     def gateway(self, net, recording) -> SensorGateway:
         p = self.slam_params()
-        cfg = gateway_config(p, self.steps, initial_heading=self.initial_heading, correct_after=self.correct_after)
+        place = recording.place_at(self.t0 + p.dt * np.arange(self.steps + 1))
+        correct = correction_windows(place, self.correct_after)
+        cfg = gateway_config(p, self.steps, initial_heading=self.initial_heading, correct=correct)
         gw = SensorGateway(net, recording, p.bins, cfg, t0=self.t0)
         prime_speed_encoder(gw)
         return gw

@@ -105,8 +105,9 @@ def run_slam(
 
     ``live``: sensor streams filled while the network runs (e.g. by a ROS 2 source); the run then lasts
     ``duration`` seconds of wall-clock time, the gateway paced by the clock.
-    ``correct_after_s``: the visual correction (BI -> HD) is enabled once the first map exists; by default
-    after one nominal revolution. ``visual=False`` removes it entirely (the odometry-only comparison).
+    ``correct_after_s``: the visual correction (BI -> HD) is enabled at a place once that place's map exists,
+    after this long at it (by default one nominal revolution; ``net.build.correction_windows``).
+    ``visual=False`` removes it entirely (the odometry-only comparison).
     ``workers`` > 1 splits the network over that many worker processes on a loopback zenoh mesh; the
     gateway then encodes the whole (recorded) input first and ships it with the job, or, with
     ``gateway_process``, runs in one more process of its own that publishes the spikes step by step
