@@ -21,7 +21,6 @@ recorded). ``run_report(ReportConfig(...))`` runs it all (in a process pool), wr
 from __future__ import annotations
 
 import concurrent.futures as cf
-import json
 import math
 import multiprocessing
 import os
@@ -38,6 +37,7 @@ import numpy as np
 
 from neuromesh.arrays import unique
 from neuromesh.energy import PAPER, RAPL_ROOT, CpuEnergyMeter, LoihiEnergyModel, energy_by_group
+from neuromesh.jsonfile import write_json
 
 from . import decode
 from .baselines import heading_error, run_baseline
@@ -421,7 +421,7 @@ def run_report(cfg: ReportConfig, log: Callable[[str], None] | None = None) -> d
     from .report_md import write_markdown
 
     data["figures"] = [str(p.name) for p in write_figures(cfg, runs, maze, data)]
-    (cfg.out / "results.json").write_text(json.dumps(_jsonable(data), indent=1, allow_nan=False))
+    write_json(cfg.out / "results.json", data, indent=1)
     write_markdown(cfg, data, cfg.out / "report.md")
     log(f"  wrote {cfg.out / 'report.md'}, {cfg.out / 'results.json'} and {len(data['figures'])} figures "
         f"in {_hms(data['wall_s'])}")  # fmt: skip
@@ -548,19 +548,3 @@ def _cpu_model() -> str:
     except OSError:
         pass
     return platform.processor() or "unknown"
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, np.generic):
-        return _jsonable(x.item())
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, int | str | bool) or x is None:
-        return x
-    return str(x)

@@ -27,7 +27,6 @@ numba's thread count; --threads lists several, measured one after the other, the
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -35,6 +34,7 @@ from pathlib import Path
 
 from ..bench.run import bench_local, bench_trace_overhead
 from ..bench.workloads import WORKLOADS
+from ..jsonfile import write_json
 from . import counts
 
 RANGES = {"steps": 1, "max_cx": 1, "repeats": 1}
@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
             doc["trace_overhead"].append(o)
     doc["machine"] = {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform()}
     args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(doc, indent=2))
+    write_json(args.json, doc)
     return 0
 
 
@@ -117,5 +117,5 @@ def _run_processes(args: argparse.Namespace, names: list[str]) -> int:
     machine = {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform()}
     doc = {"workloads": results, "machine": machine}
     args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(doc, indent=2))
+    write_json(args.json, doc)
     return 0

@@ -16,10 +16,10 @@ metrics.json (gateway and ROS drop counters included) and the heading / raster /
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
+from ..jsonfile import write_json
 from . import POSITIVE, check_out_dir
 
 RANGES = {"duration": POSITIVE, "domain": 0, "block_ms": POSITIVE}
@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
     progress.done()
     args.out.mkdir(parents=True, exist_ok=True)
     run_.metrics["ros"] = ros
-    (args.out / "metrics.json").write_text(json.dumps(run_.metrics, indent=2, default=float))
+    write_json(args.out / "metrics.json", run_.metrics)
     write_all(run_, args.out)
     if stop.at is not None:
         print(f"  stopped early (Ctrl-C) after {run_.steps * 0.001:.1f} s of {args.duration:g}", file=sys.stderr)

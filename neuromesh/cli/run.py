@@ -20,13 +20,13 @@ names the worker, its cores and the last completed step), 2 for bad arguments.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from ..jsonfile import write_json
 from ..transport.zenoh_config import DEFAULT_LEASE_MS
 from . import POSITIVE
 from .progress import Progress
@@ -142,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
             check_new_run_dir(args.out)
         args.out.mkdir(parents=True, exist_ok=True)
         rep = resource_report(net, mapping, placement)
-        (args.out / "report.json").write_text(json.dumps(rep, indent=1))
+        write_json(args.out / "report.json", rep, indent=1)
         (args.out / "report.txt").write_text(format_report(rep) + "\n")
         save_placement(args.out / "placement.json", placement)
         print(format_report(rep), file=sys.stderr)

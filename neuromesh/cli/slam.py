@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
+import math
 import sys
 from pathlib import Path
 
 from nets.slam.world.profiles import NAMES as PROFILES
 
+from ..jsonfile import write_json
 from ..runtime.actor import EarlyStop
 from . import POSITIVE, check_out_dir
 from .interrupt import ctrl_c_stops
@@ -148,15 +149,16 @@ def run(args: argparse.Namespace) -> int:
             print(f"  the trace up to the failure is in {args.out} (neuromesh trace info {args.out})", file=sys.stderr)
         return 1
     progress.done()
-    (args.out / "metrics.json").write_text(json.dumps(run_.metrics, indent=2))
+    write_json(args.out / "metrics.json", run_.metrics)
     paths = write_all(run_, args.out)
     m = run_.metrics
     heading = (f"heading error mean {m['heading_error_mean_deg']:.2f} deg (std {m['heading_error_std_deg']:.2f}, "
                f"final {m['heading_error_final_deg']:.2f})" if "heading_error_mean_deg" in m
                else "heading not scored (no ground truth: --gt-topic names a bag's)")  # fmt: skip
     world = f"map IoU {m['map_iou']:.2f}" if run_.env is not None else "map not scored (no world: --env names it)"
-    print(f"  {heading}; {world}; "
-          f"BI vs optimal: mean {m['bi_mean_diff_deg']:.2f} deg, std {m['bi_std_diff_deg']:.2f} deg; "
+    bayes = (f"BI vs optimal: mean {m['bi_mean_diff_deg']:.2f} deg, std {m['bi_std_diff_deg']:.2f} deg"
+             if math.isfinite(m["bi_mean_diff_deg"]) else "BI vs optimal: no Bayesian spikes to compare")  # fmt: skip
+    print(f"  {heading}; {world}; {bayes}; "
           f"{m['steps_per_s']:.0f} steps/s ({m['realtime_factor']:.1f}x real time; {m['setup_s']:.1f} s to start)",
           file=sys.stderr)  # fmt: skip
     if args.realtime:
