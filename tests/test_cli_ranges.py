@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from neuromesh.cli import COMMANDS, POSITIVE, main, out_of_range
+from neuromesh.cli import COMMANDS, NONZERO, POSITIVE, main, out_of_range
 from neuromesh.cli import worker as worker_cli
 
 
@@ -31,8 +31,8 @@ def _cases():
     for name, mod in COMMANDS.items():
         ranges = getattr(importlib.import_module(mod), "RANGES", {})
         for dest, bound in ranges.items():
-            bad = ["0", "-1.5", "nan", "inf"] if bound == POSITIVE else [str(bound - 1)]
-            for v in bad:
+            bad = {POSITIVE: ["0", "-1.5", "nan", "inf"], NONZERO: ["0", "nan", "inf"]}.get(bound)
+            for v in bad or [str(bound - 1)]:
                 yield name, dest, v
 
 

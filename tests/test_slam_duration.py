@@ -81,3 +81,12 @@ def test_the_command_simulates_the_profile_it_is_given(tmp_path):
     cfg = m["recording"]["config"]
     assert (m["recording"]["env"], cfg["profile"], cfg["omega"], cfg["duration"]) == ("2", "pauses", 0.6, 2.0)
     assert m["steps"] == 2000 and m["heading_error_mean_deg"] < 10
+
+
+def test_the_command_turns_clockwise_for_a_negative_omega(tmp_path):
+    """--omega is signed (counter-clockwise positive): -0.4 simulates a clockwise turn, which the ring
+    follows through its other transition cells (it was refused as not positive)."""
+    assert main(["slam", "--omega", "-0.4", "--duration", "20", "--quiet", "--out", str(tmp_path)]) == 0
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["recording"]["config"]["omega"] == -0.4 and m["steps"] == 20000
+    assert m["heading_error_mean_deg"] < 6 and m["heading_error_final_deg"] < 10

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import math
 import sys
 from pathlib import Path
 
@@ -35,6 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 POSITIVE = "positive"  # a RANGES bound: a finite number > 0 (durations, timeouts)
+NONZERO = "nonzero"  # a RANGES bound: a finite number other than 0 (a signed speed)
 
 
 def counts(text: str) -> list[int]:
@@ -51,16 +53,20 @@ def counts(text: str) -> list[int]:
 def out_of_range(args: argparse.Namespace, ranges: dict[str, int | str]) -> str | None:
     """The first numeric option outside its range, worded for the user; None when all are in range.
 
-    ``ranges`` maps an option's dest to its least value (an int) or to POSITIVE. Options left at a default
+    ``ranges`` maps an option's dest to its least value (an int), to POSITIVE or to NONZERO. Options left at a default
     of None are not checked. A command declares them once, as ``RANGES``, so that a negative duration or
     zero workers is refused here in one line instead of failing deep inside the run."""
     for dest, bound in ranges.items():
         v = getattr(args, dest)
         if v is None:
             continue
-        ok = (0 < v < float("inf")) if bound == POSITIVE else v >= bound
+        if bound == POSITIVE:
+            ok, need = 0 < v < float("inf"), "a positive number"
+        elif bound == NONZERO:
+            ok, need = v != 0 and math.isfinite(v), "a finite number other than 0"
+        else:
+            ok, need = v >= bound, f">= {bound}"
         if not ok:
-            need = "a positive number" if bound == POSITIVE else f">= {bound}"
             return f"--{dest.replace('_', '-')} must be {need}, got {v}"
     return None
 

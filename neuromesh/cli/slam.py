@@ -25,11 +25,11 @@ from nets.slam.world.profiles import NAMES as PROFILES
 
 from ..jsonfile import write_json
 from ..runtime.actor import EarlyStop
-from . import POSITIVE, check_out_dir
+from . import NONZERO, POSITIVE, check_out_dir
 from .interrupt import ctrl_c_stops
 from .progress import Progress, lag_line
 
-RANGES = {"seed": 0, "duration": POSITIVE, "workers": 1, "threads": 1, "omega": POSITIVE, "block_ms": POSITIVE}
+RANGES = {"seed": 0, "duration": POSITIVE, "workers": 1, "threads": 1, "omega": NONZERO, "block_ms": POSITIVE}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -46,7 +46,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="simulated rotation speed profile (pauses: stops and reversals; "
                              "nets/slam/world/profiles.py)")  # fmt: skip
     parser.add_argument("--omega", type=float, default=None,
-                        help="simulated nominal rotation speed, rad/s (default SimConfig's, 0.4)")  # fmt: skip
+                        help="simulated nominal rotation speed, rad/s, counter-clockwise positive (default "
+                             "SimConfig's, 0.4; -0.4 turns clockwise)")  # fmt: skip
     parser.add_argument("--no-visual", action="store_true", help="odometry only: no visual correction")
     parser.add_argument("--workers", type=int, default=1,
                         help="worker processes on a loopback zenoh mesh (default 1: this process)")  # fmt: skip
