@@ -82,3 +82,16 @@ def test_a_refused_bag_leaves_nothing_behind(tmp_path, capsys):
     assert main(["sim", "--env", "2", "--duration", "1", "--out", str(out), "--to-bag", str(taken)]) == 2
     assert str(taken) in capsys.readouterr().err
     assert not out.exists() and taken.read_bytes() == b"someone else's"
+
+
+def test_the_bag_line_names_the_command_that_scores_it(tmp_path, capsys):
+    """sim --to-bag says where its bag keeps the ground truth, as the command to run; that command, run as
+    printed, scores the heading (without --gt-topic the bag's heading is not scored)."""
+    import shlex
+
+    out, bag = tmp_path / "e2.npz", tmp_path / "e2.bag"
+    assert main(["sim", "--env", "2", "--duration", "3", "--out", str(out), "--to-bag", str(bag)]) == 0
+    line = capsys.readouterr().out.splitlines()[0]
+    cmd = shlex.split(line[line.index("neuromesh slam ") : line.index(" scores")])
+    assert main([*cmd[1:], "--quiet", "--out", str(tmp_path / "slam")]) == 0
+    assert "heading error mean" in capsys.readouterr().err

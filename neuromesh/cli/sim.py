@@ -69,7 +69,10 @@ def run(args: argparse.Namespace) -> int:
         except (RosInputError, ValueError, FileExistsError) as e:
             print(f"neuromesh sim: error: {e}", file=sys.stderr)
             return 2
-        print(f"wrote {path} ({fmt}, depth as {depth_as})")
+        print(
+            f"wrote {path} ({fmt}, depth as {depth_as}; the ground truth is the /odom pose: neuromesh slam "
+            f"--bag {path} --gt-topic /odom scores against it)"
+        )
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     rec.save(args.out)
     dt = np.diff(rec.odom_t, prepend=0.0)
