@@ -40,3 +40,13 @@ def test_a_run_with_no_bayesian_spikes_writes_null_and_says_so(tmp_path, capsys)
     m = json.loads((tmp_path / "metrics.json").read_text(), parse_constant=refuse)
     assert m["bi_mean_diff_deg"] is None and m["bi_std_diff_deg"] is None
     assert m["steps"] == 3000 and m["heading_error_mean_deg"] > 0
+
+
+def test_an_empty_world_has_no_map_iou_and_says_so(tmp_path, capsys):
+    """Nothing to see and nothing learned: the IoU is 0 / 0, null in the file and said in words."""
+    env = tmp_path / "empty.json"
+    env.write_text(json.dumps({"format": "neuromesh-env", "version": 1, "name": "empty", "obstacles": [],
+                               "places": [[0, 0]]}))  # fmt: skip
+    assert main(["slam", "--env", str(env), "--duration", "1", "--quiet", "--out", str(tmp_path / "o")]) == 0
+    assert "map IoU undefined (no occupied cell within reach, none learned)" in capsys.readouterr().err
+    assert json.loads((tmp_path / "o" / "metrics.json").read_text(), parse_constant=refuse)["map_iou"] is None

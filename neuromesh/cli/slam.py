@@ -156,7 +156,9 @@ def run(args: argparse.Namespace) -> int:
     heading = (f"heading error mean {m['heading_error_mean_deg']:.2f} deg (std {m['heading_error_std_deg']:.2f}, "
                f"final {m['heading_error_final_deg']:.2f})" if "heading_error_mean_deg" in m
                else "heading not scored (no ground truth: --gt-topic names a bag's)")  # fmt: skip
-    world = f"map IoU {m['map_iou']:.2f}" if run_.env is not None else "map not scored (no world: --env names it)"
+    world = ("map not scored (no world: --env names it)" if run_.env is None
+             else f"map IoU {m['map_iou']:.2f}" if math.isfinite(m["map_iou"])
+             else "map IoU undefined (no occupied cell within reach, none learned)")  # fmt: skip
     bayes = (f"BI vs optimal: mean {m['bi_mean_diff_deg']:.2f} deg, std {m['bi_std_diff_deg']:.2f} deg"
              if math.isfinite(m["bi_mean_diff_deg"]) else "BI vs optimal: no Bayesian spikes to compare")  # fmt: skip
     print(f"  {heading}; {world}; {bayes}; "
