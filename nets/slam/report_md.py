@@ -188,8 +188,8 @@ def write_markdown(cfg: ReportConfig, data: dict, path: Path) -> None:
             f"heading error {_f(mz['heading_error_mean_deg'])} deg mean ({_f(mz['heading_error_std_deg'])} std); "
             f"2-D map IoU {_f(mz['map_iou'], '.2f')} against what the places can see within reach; Loihi "
             f"core-only estimate {si(mz['power_W'], 'W')}. The visual correction at a place waits for the "
-            "place's first turn (its map), so where each place gets one turn and no revisit, as here by "
-            "default, the heading is odometry's (docs/slam.md).")  # fmt: skip
+            "place's first turn (its map): with one turn at each place and no revisit (the default) it "
+            "never runs, and the heading is odometry's (docs/slam.md).")  # fmt: skip
         add("")
         add("![double-T maze](maze.png)")
         add("")
