@@ -90,3 +90,12 @@ def test_the_command_turns_clockwise_for_a_negative_omega(tmp_path):
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["recording"]["config"]["omega"] == -0.4 and m["steps"] == 20000
     assert m["heading_error_mean_deg"] < 6 and m["heading_error_final_deg"] < 10
+
+
+def test_the_command_turns_as_often_as_asked_at_each_place(tmp_path):
+    """--turns-per-place reaches the simulator: the maze at 8 rad/s, 2 turns at each of its 15 places."""
+    assert main(["slam", "--env", "maze", "--omega", "8", "--turns-per-place", "2", "--quiet", "--out",
+                 str(tmp_path)]) == 0  # fmt: skip
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["recording"]["config"]["turns_per_place"] == 2.0
+    assert m["steps"] == pytest.approx(15 * 2 * 2 * math.pi / 8 * 1000, abs=10)  # to the last sample

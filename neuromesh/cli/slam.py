@@ -29,7 +29,15 @@ from . import NONZERO, POSITIVE, check_out_dir
 from .interrupt import ctrl_c_stops
 from .progress import Progress, lag_line
 
-RANGES = {"seed": 0, "duration": POSITIVE, "workers": 1, "threads": 1, "omega": NONZERO, "block_ms": POSITIVE}
+RANGES = {
+    "seed": 0,
+    "duration": POSITIVE,
+    "workers": 1,
+    "threads": 1,
+    "omega": NONZERO,
+    "block_ms": POSITIVE,
+    "turns_per_place": POSITIVE,
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -48,6 +56,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--omega", type=float, default=None,
                         help="simulated nominal rotation speed, rad/s, counter-clockwise positive (default "
                              "SimConfig's, 0.4; -0.4 turns clockwise)")  # fmt: skip
+    parser.add_argument(
+        "--turns-per-place",
+        type=float,
+        default=None,
+        help="simulated, with several places (the maze): nominal turns at each (default 1; a "
+        "place is corrected only after its first, so 2 shows the correction at every place)",
+    )
     parser.add_argument("--no-visual", action="store_true", help="odometry only: no visual correction")
     parser.add_argument("--workers", type=int, default=1,
                         help="worker processes on a loopback zenoh mesh (default 1: this process)")  # fmt: skip
@@ -103,7 +118,12 @@ def run(args: argparse.Namespace) -> int:
             check_new_run_dir(args.out)
         if args.bag is not None:
             recording = _read_bag(args)
-        sim = SimConfig(duration=duration, profile=args.profile, omega=args.omega or SimConfig.omega)
+        sim = SimConfig(
+            duration=duration,
+            profile=args.profile,
+            omega=args.omega or SimConfig.omega,
+            turns_per_place=args.turns_per_place or SimConfig.turns_per_place,
+        )
         if recording is not None and duration is not None and duration < recording.duration:
             recording = recording.first(duration)
         robot_s = recording.duration if recording is not None else (
