@@ -67,13 +67,36 @@ def test_a_block_waits_for_its_last_step_and_the_lag_is_counted(clock):
         np.testing.assert_array_equal(ids, jds)
 
 
-def test_single_steps_on_a_mesh_wait_for_their_own_time(clock):
-    src = _source()
+def test_a_mesh_asking_step_by_step_is_served_from_paced_blocks(clock):
+    """spikes_for(t) encodes the block t .. t + 9 once its last step is due, serves the next 9 steps from it,
+    and stops at the run's last step; the spikes are the free-running gateway's, step by step."""
+    src, free = _source(), _source(realtime=False)
+    src.last = 24
     t0 = clock.now
-    src.spikes_for(5)
-    src.spikes_for(6)
-    src.spikes_for(9)
-    assert clock.slept == [pytest.approx(0.001), pytest.approx(0.003)] and clock.now == pytest.approx(t0 + 0.004)
+    got = [src.spikes_for(t) for t in range(1, 11)]  # one block: the first call starts the clock
+    assert clock.slept == []
+    got.append(src.spikes_for(11))  # block 11..20: step 20 is due 10 ms later
+    assert clock.slept == [pytest.approx(0.010)]
+    got += [src.spikes_for(t) for t in range(12, 21)]
+    assert len(clock.slept) == 1
+    got += [src.spikes_for(t) for t in range(21, 25)]  # the last block is cut at step 24
+    assert clock.slept == [pytest.approx(0.010), pytest.approx(0.004)] and clock.now == pytest.approx(t0 + 0.014)
+    want = [free.gateway.gids_at(t) for t in range(1, 25)]
+    assert sum(len(g) for g in want) > 5  # not vacuous: the speed cells fire
+    for t, (a, b) in enumerate(zip(got, want, strict=True), 1):
+        np.testing.assert_array_equal(a, b, err_msg=f"step {t}")
+
+
+def test_free_running_blocks_stop_at_the_last_step():
+    """Free-running, blocks of MESH_BLOCK steps, the last one cut at ``last``: the same spikes and the same
+    counters as one step at a time (a block past the end would count its steps as stale)."""
+    src, single = _source(realtime=False), _source(realtime=False)
+    src.last = 400  # the odometry ends at 50 ms and is stale from 250 ms on
+    got = [src.spikes_for(t) for t in range(1, 401)]
+    want = [single.gateway.gids_at(t) for t in range(1, 401)]
+    for t, (a, b) in enumerate(zip(got, want, strict=True), 1):
+        np.testing.assert_array_equal(a, b, err_msg=f"step {t}")
+    assert src.stats() == single.stats() and src.stats()["odom_stale_steps"] > 0
 
 
 def test_the_block_length_follows_block_s_and_bad_values_are_refused():

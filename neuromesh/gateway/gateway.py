@@ -299,6 +299,9 @@ class SensorGateway:
         return self.gids_block(t, 1)[1]
 
 
+MESH_BLOCK = 64  # steps a free-running GatewaySource encodes at once for a mesh that asks one at a time
+
+
 class GatewaySource(Source):
     """The gateway as the mesh's input actor. With ``realtime``, no step is encoded before the wall clock
     reaches its time (the start time + t·dt), so the mesh follows a live robot instead of running ahead of
@@ -308,8 +311,12 @@ class GatewaySource(Source):
     encoded once its last step is due. Stepping one step at a time paid the mesh's Python cost every
     millisecond and ran below real time here (880-999 steps/s, `neuromesh gateway --ros2`); a block pays
     it once. The price is latency: a block's first step is encoded up to ``block_s`` after its time, and a
-    sample that arrives up to that late still counts for the steps it is stamped in. On a mesh of
-    processes the source steps one step at a time (``spikes_for``)."""
+    sample that arrives up to that late still counts for the steps it is stamped in.
+
+    On a mesh of processes the source actor asks for one step at a time (``spikes_for``), and is served
+    from a block encoded at once all the same: ``max_block`` steps paced, ``MESH_BLOCK`` free-running. One
+    step at a time, the numpy calls that decide a block (their cost hardly depends on its length) took
+    54 % of the gateway process's Python in ``neuromesh slam --workers 2 --gateway-process``."""
 
     def __init__(self, mapping: Mapping, n_gids: int, gateway: SensorGateway, realtime: bool = False,
                  block_s: float = 0.01):  # fmt: skip
@@ -320,6 +327,8 @@ class GatewaySource(Source):
         if realtime:
             self.max_block = max(1, int(round(block_s / gateway.config.dt)))
         self._start: float | None = None
+        # the block spikes_for serves from: ptr, gids, its first step
+        self._held = (np.zeros(1, np.int64), np.zeros(0, np.int64), 0)
 
     def _pace(self, t: int) -> None:
         """Wait until step t is due, and count how late it is encoded."""
@@ -341,9 +350,17 @@ class GatewaySource(Source):
         return ptr, self.lut[gids]
 
     def spikes_for(self, t: int) -> np.ndarray:
-        if self.realtime:
-            self._pace(t)
-        return self.gateway.gids_at(t)
+        ptr, gids, first = self._held
+        i = t - first
+        if not 0 <= i < len(ptr) - 1:  # the next block (the mesh asks for steps in order)
+            n = self.max_block if self.realtime else MESH_BLOCK
+            if self.last is not None:
+                n = max(1, min(n, self.last - t + 1))
+            if self.realtime:
+                self._pace(t + n - 1)
+            ptr, gids = self.gateway.gids_block(t, n)
+            self._held, i = (ptr, gids, t), 0
+        return gids[ptr[i] : ptr[i + 1]]
 
     def stats(self) -> dict[str, int]:
         return dict(self.gateway.counters)

@@ -206,6 +206,7 @@ def build_actors(
             else:
                 gids = (schedule or SpikeSchedule()).gids_by_step(net, steps + 1)
                 unit = ScheduleSource(mapping, flat.n, gids)
+            unit.last = plan.first_step(a) + steps  # its step t sends the spikes of t + 1
         else:
             keep_ids = bool(flat.learning) or any(p.var == "w" for p in net.probes)
             unit = batches[a] = CoreBatch(flat, mapping, plan.actor_cores[a], keep_ids=keep_ids, threads=threads)

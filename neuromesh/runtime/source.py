@@ -62,6 +62,7 @@ class Source:
         raise NotImplementedError
 
     max_block: int | None = None  # the most steps it gives at once (None: any; a source paced by the clock: few)
+    last: int | None = None  # the last step spikes_for is asked for (build_actors sets it): where encoding ahead stops
 
     def stats(self) -> dict[str, int]:
         """Counters the source keeps (a gateway's input checks), reported with its worker's result."""
