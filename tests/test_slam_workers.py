@@ -129,3 +129,21 @@ def test_more_workers_than_cores_is_refused_before_any_process_starts(tmp_path, 
     err = capsys.readouterr().err
     assert "--workers 30: cannot place 30 workers on 24 cores" in err and "Traceback" not in err, err
     assert not (tmp_path / "metrics.json").exists()
+
+
+def test_the_gateway_process_encodes_the_blocks_it_is_given(tmp_path, monkeypatch):
+    """block_s travels to the gateway's process with the rest of its spec (--block-ms on a mesh)."""
+    from nets.slam.gateway_process import ENV, GatewaySpec, factory
+    from nets.slam.net.build import build_slam_network
+    from nets.slam.net.params import SlamParams
+    from nets.slam.world.sim import SimConfig, simulate
+    from neuromesh.flat import flatten
+    from neuromesh.mapping import map_network
+
+    simulate("2", SimConfig(duration=1.0), seed=0).save(tmp_path / "r.npz")
+    p = SlamParams()
+    spec = GatewaySpec(GatewaySpec.params_dict(p), True, 0, 1000, 0.0, 0.0, 500, realtime=True, block_s=0.004,
+                       recording=str(tmp_path / "r.npz"))  # fmt: skip
+    monkeypatch.setenv(ENV, spec.to_env()[ENV])
+    src = factory(map_network(flatten(build_slam_network(p))))
+    assert src.realtime and src.max_block == 4

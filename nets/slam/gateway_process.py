@@ -40,6 +40,7 @@ class GatewaySpec:
     initial_heading: float
     correct_after: int  # steps of a place's first turn(s), after which the correction is on there
     realtime: bool = False
+    block_s: float = 0.01  # paced: the most time one encoded block covers (GatewaySource)
     recording: str | None = None  # path of the saved Recording (worker processes)
 
     def slam_params(self) -> SlamParams:
@@ -68,4 +69,4 @@ def factory(mapping: Mapping) -> GatewaySource:
     spec = GatewaySpec(**json.loads(os.environ[ENV]))
     net = build_slam_network(spec.slam_params(), visual=spec.visual, seed=spec.seed)
     gw = spec.gateway(net, Recording.load(spec.recording))
-    return GatewaySource(mapping, net.n_gids, gw, realtime=spec.realtime)
+    return GatewaySource(mapping, net.n_gids, gw, realtime=spec.realtime, block_s=spec.block_s)

@@ -117,8 +117,8 @@ def run_slam(
     Ctrl-C on a live run) ends the run early and it is decoded up to there. On a mesh the launcher handles
     Ctrl-C itself (the workers are aborted and report what they ran); given ``stop``, such a run is
     decoded up to the last step every worker completed (``stop.at``) instead of raising MeshError.
-    ``block_s``: paced in one process, the most time a block of steps covers (GatewaySource): the input's
-    latency, against the Python cost paid once a block.
+    ``block_s``: paced, the most time a block of steps covers (GatewaySource, in one process or in the
+    gateway's process): the input's latency, against the Python cost paid once a block.
     """
     environment = None if env is None else load_environment(env)
     if threads is None and (realtime or live is not None):
@@ -166,7 +166,7 @@ def run_slam(
     known_start = live is None and recording.gt_t is not None
     spec = GatewaySpec(GatewaySpec.params_dict(p), visual, seed, steps, float(t0),
                        float(recording.heading_at([t0])[0]) if known_start else 0.0, int(correct_after_s / p.dt),
-                       realtime or live is not None)  # fmt: skip
+                       realtime or live is not None, block_s)  # fmt: skip
     gateway = spec.gateway(net, recording)
     if workers == 1 and not gateway_process:
         # load the compiled kernels (~1 s; the first run after an install compiles them, ~40 s) before the

@@ -71,8 +71,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "this machine's cores; 1 with --realtime) or, with --workers, in each worker (default "
                              "1); same results whatever the count")  # fmt: skip
     parser.add_argument("--block-ms", type=float, default=10.0,
-                        help="with --realtime in one process: the most milliseconds of steps encoded and stepped at "
-                             "once (default 10; the input's latency, against the cost paid once a block)")  # fmt: skip
+                        help="with --realtime: the most milliseconds of steps the gateway encodes at once (and, in "
+                             "one process, steps at once; default 10: the input's latency, against the cost paid "
+                             "once a block)")  # fmt: skip
     parser.add_argument("--gateway-process", action="store_true",
                         help="run the sensor gateway in a process of its own, publishing into the mesh")  # fmt: skip
     parser.add_argument("--realtime", action="store_true",
