@@ -5,7 +5,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from nets.slam.plots import _unwrapped_line, odometry_alone, write_all
+from nets.slam.plots import _unwrapped_line, correction_spans, odometry_alone, write_all
 from nets.slam.run import run_slam
 from neuromesh.gateway.recording import Recording
 from neuromesh.runtime.actor import EarlyStop
@@ -44,3 +44,13 @@ def test_a_run_stopped_at_once_still_writes_its_pictures(tmp_path):
     run = run_slam("2", 0, 5.0, stop=stop)
     assert run.steps == 1 and len(run.t) == 0 and np.isnan(run.metrics["heading_error_mean_deg"])
     assert len(write_all(run, tmp_path)) == 4
+
+
+def test_the_heading_plot_shades_when_the_correction_was_on():
+    """A 4 s run corrects from half-way (min(one turn, duration / 2)) to its end; without vision, never.
+    The spans are those steps on the plot's time axis, which starts at the first decoding window."""
+    run = run_slam("2", 0, 4.0)
+    assert run.correction == [(2001, 4000)]
+    start = run.t[0] - run.t0
+    assert correction_spans(run) == [pytest.approx((2.0 - start, 4.0 - start))]
+    assert run_slam("2", 0, 4.0, visual=False).correction == []

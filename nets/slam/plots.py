@@ -31,6 +31,15 @@ def odometry_alone(run: SlamRun) -> np.ndarray:
     return rec.heading_at([run.t0])[0] + np.interp(run.t, t, angle)
 
 
+def correction_spans(run: SlamRun) -> list[tuple[float, float]]:
+    """The times (s, on the heading plot's axis) when the visual correction was on: a place's first turn
+    goes uncorrected (build.correction_windows)."""
+    if not len(run.t):
+        return []
+    dt, start = run.params.dt, run.t[0]
+    return [(run.t0 + (a - 1) * dt - start, run.t0 + b * dt - start) for a, b in run.correction]
+
+
 def _mean(x: np.ndarray) -> float:
     """nanmean, quietly nan for a run stopped before its first decoding window (no samples)."""
     x = np.asarray(x, np.float64)
@@ -48,6 +57,8 @@ def heading_plot(run: SlamRun, path: Path) -> None:
                    label=f"SNN mean {_mean(run.error_deg):.1f} deg")  # fmt: skip
         odo = np.degrees(np.abs(decode.wrap(odometry_alone(run) - run.truth)))
         a2.plot(t, odo, lw=1, color="0.5", label=f"odometry alone (integrated), mean {_mean(odo):.1f} deg")
+        for i, (x0, x1) in enumerate(correction_spans(run)):
+            a2.axvspan(x0, x1, color="tab:green", alpha=0.12, lw=0, label="visual correction on" if i == 0 else None)
         a2.legend(loc="upper left", fontsize=8)
     a1.set_ylabel("heading (deg)")
     a1.set_ylim(0, 360)

@@ -76,6 +76,7 @@ class SlamRun:
     bayes: list = field(default_factory=list)
     metrics: dict = field(default_factory=dict)
     setup_s: float = 0.0
+    correction: list = field(default_factory=list)  # steps (first, last) with the visual correction on
 
 
 def run_slam(
@@ -208,6 +209,7 @@ def run_slam(
     steps = result.steps  # fewer when asked to stop early
     run = SlamRun(environment, recording, p, result, steps, result.wall_s, int(round(window_s / p.dt)), t0,
                   setup_s=max(0.0, total - result.wall_s))  # fmt: skip
+    run.correction = [(a, min(b, steps)) for a, b in spec.correction(recording) if a <= steps] if visual else []
     run.metrics["gateway"] = dict(gateway.counters)
     if gateway_process:  # the gateway that ran is the gateway process's: its counters came with its result
         run.metrics["gateway"] = next(w["source"] for w in result.workers if w.get("source"))
