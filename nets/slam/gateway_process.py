@@ -48,14 +48,11 @@ class GatewaySpec:
         d["bins"] = DepthBins(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d["bins"].items()})
         return SlamParams(**d)
 
-    def correction(self, recording) -> list[tuple[int, int]]:
-        """The steps (first, last) with the visual correction on (build.correction_windows)."""
-        place = recording.place_at(self.t0 + self.slam_params().dt * np.arange(self.steps + 1))
-        return correction_windows(place, self.correct_after)
-
     def gateway(self, net, recording) -> SensorGateway:
         p = self.slam_params()
-        cfg = gateway_config(p, self.steps, initial_heading=self.initial_heading, correct=self.correction(recording))
+        place = recording.place_at(self.t0 + p.dt * np.arange(self.steps + 1))
+        correct = correction_windows(place, self.correct_after)
+        cfg = gateway_config(p, self.steps, initial_heading=self.initial_heading, correct=correct)
         gw = SensorGateway(net, recording, p.bins, cfg, t0=self.t0)
         prime_speed_encoder(gw)
         return gw

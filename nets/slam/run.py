@@ -209,7 +209,8 @@ def run_slam(
     steps = result.steps  # fewer when asked to stop early
     run = SlamRun(environment, recording, p, result, steps, result.wall_s, int(round(window_s / p.dt)), t0,
                   setup_s=max(0.0, total - result.wall_s))  # fmt: skip
-    run.correction = [(a, min(b, steps)) for a, b in spec.correction(recording) if a <= steps] if visual else []
+    enable = [(q.first, q.last) for q in gateway.config.pulses if q.group == "bi_enable"]  # the gateway's windows
+    run.correction = [(a, min(b, steps)) for a, b in enable if a <= steps] if visual else []
     run.metrics["gateway"] = dict(gateway.counters)
     if gateway_process:  # the gateway that ran is the gateway process's: its counters came with its result
         run.metrics["gateway"] = next(w["source"] for w in result.workers if w.get("source"))
