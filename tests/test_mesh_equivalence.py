@@ -8,6 +8,7 @@ from neuromesh.flat import flatten
 from neuromesh.mapping import CoreLimits, map_network
 from neuromesh.runtime.launcher import run_processes
 from neuromesh.runtime.local import run_local
+from neuromesh.transport.zenoh_transport import ACK_EVERY
 from tests.meshutil import processes_of
 from tests.netgen import probe_everything, random_network
 from tests.test_engine_vs_reference import assert_matches_reference
@@ -72,9 +73,18 @@ def test_an_input_source_given_by_import_path(tmp_path):
 
 def test_input_source_in_a_process_of_its_own(tmp_path):
     """gateway_worker: the input source runs alone in one more worker process and feeds the cores' workers
-    over zenoh; the barrier keeps the mesh from running ahead of it; results are unchanged."""
+    over zenoh; the barrier keeps the mesh from running ahead of it; results are unchanged. It sends one
+    envelope a step to each worker it feeds, and they send their tokens back only every ACK_EVERY steps
+    and at their last step (the source leads by more than that: tests/test_source_lead.py)."""
     net, sched, steps, limits = _setup(20)
     r = run_processes(net, steps, workers=2, schedule=sched, limits=limits, gateway_worker=True)
-    assert r.plan.actor_worker[r.plan.source] == 2 and set(r.plan.actor_worker) == {0, 1, 2}
-    assert r.plan.actor_cores[r.plan.source] and all(c >= r.mapping.n_cores for c in r.plan.actor_cores[r.plan.source])
+    src = r.plan.source
+    assert r.plan.actor_worker[src] == 2 and set(r.plan.actor_worker) == {0, 1, 2}
+    assert r.plan.actor_cores[src] and all(c >= r.mapping.n_cores for c in r.plan.actor_cores[src])
     assert_matches_reference(net, sched, steps, r)
+    fed = {r.plan.actor_worker[a] for a in r.plan.neighbours[src]}
+    assert fed and steps % ACK_EVERY
+    gw = r.workers[2]
+    assert gw["envelopes_sent"] == steps * len(fed)  # the source's steps 0 .. steps - 1
+    assert gw["envelopes_received"] == len(fed) * (steps // ACK_EVERY + 1)  # cores' steps 1 .. steps
+    assert not gw["rejected"]

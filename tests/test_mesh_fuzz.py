@@ -15,14 +15,15 @@ from neuromesh.runtime.launcher import MeshError, MeshInfo, run_processes
 from neuromesh.runtime.local import run_local
 from neuromesh.transport import keys
 from neuromesh.transport.zenoh_config import mesh_config
+from neuromesh.transport.zenoh_transport import ACK_EVERY
 from tests.meshutil import CHAIN_LIMITS, chain_net, processes_of
 from tests.netgen import probe_everything, random_network
 
 SEED, WORKERS, STEPS = 7, 3, 4000
 
 
-def _setup():
-    net, sched, _ = random_network(SEED)
+def _setup(seed: int = SEED):
+    net, sched, _ = random_network(seed)
     probe_everything(net)
     return net, sched, CoreLimits(max_cx=max(g.cx_per_neuron for g in net.groups.values()))
 
@@ -30,9 +31,9 @@ def _setup():
 class Intruder(threading.Thread):
     """A zenoh peer linked to every worker: it listens to the real envelopes and publishes its own."""
 
-    def __init__(self, info: MeshInfo, attack):
+    def __init__(self, info: MeshInfo, attack, workers: int = WORKERS):
         super().__init__(daemon=True)
-        self.info, self.attack = info, attack
+        self.info, self.attack, self.workers = info, attack, workers
         self.captured: list[tuple[str, bytes]] = []
         self.sent: dict[str, int] = {}
         self.error: BaseException | None = None
@@ -47,7 +48,7 @@ class Intruder(threading.Thread):
                     lambda x: self.captured.append((str(x.key_expr), x.payload.to_bytes())),
                 )
                 deadline = time.monotonic() + 30
-                while len(s.info.peers_zid()) < 1 + WORKERS or len(self.captured) < 50:
+                while len(s.info.peers_zid()) < 1 + self.workers or len(self.captured) < 50:
                     if time.monotonic() > deadline:
                         raise AssertionError("the intruder never saw the mesh's traffic")
                     time.sleep(0.01)
@@ -228,3 +229,39 @@ def test_a_conflicting_envelope_aborts_the_run():
         run_processes(net, 10**6, workers=WORKERS, limits=CHAIN_LIMITS, on_ready=start)
     assert box["intr"].done.wait(30) and box["intr"].error is None
     assert processes_of(box["intr"].info.run_id) == []
+
+
+def off_grid(intr: Intruder, s: zenoh.Session) -> None:
+    """The tokens to a gateway's worker (worker 2) come every ACK_EVERY steps, each standing for the steps
+    since the last: a copy of the newest real one moved to the next step is refused."""
+    for _ in range(500):
+        acks = [(k, d) for k, d in list(intr.captured) if k.split("/")[-2] == "2"]
+        if acks:
+            break
+        time.sleep(0.01)
+    key, data = acks[-1]
+    env = msgpack.unpackb(data)
+    env[3] += 1
+    env[4] = [[dst, [2, env[3], *pkt[2:]]] for dst, pkt in env[4]]
+    intr.put(s, "step", key, msgpack.packb(env, use_bin_type=True))
+
+
+def test_a_token_to_the_gateway_off_the_ack_grid_is_refused(tmp_path):
+    net, sched, limits = _setup(20)  # a network with inputs (SEED's has none: no source to feed)
+    box = {}
+
+    def start(info):
+        box["intr"] = Intruder(info, off_grid, workers=3)
+        box["intr"].start()
+
+    r = run_processes(net, STEPS, workers=2, schedule=sched, limits=limits, on_ready=start, gateway_worker=True,
+                      out_dir=tmp_path / "run")  # fmt: skip
+    intr = box["intr"]
+    assert intr.done.wait(30) and intr.error is None, intr.error
+    assert intr.step_after < STEPS - 200
+    assert r.workers[2]["rejected"] == {"step": 1} and not r.workers[0]["rejected"] and not r.workers[1]["rejected"]
+    log = (tmp_path / "run" / "worker-2.log").read_text()
+    assert f"sends the source's tokens at every {ACK_EVERY}th step" in log
+    ref = run_local(net, STEPS, schedule=sched, limits=limits)
+    for name, d in ref.probes.items():
+        np.testing.assert_array_equal(r[name].spike_steps, d.spike_steps, err_msg=name)

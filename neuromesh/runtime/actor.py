@@ -2,8 +2,11 @@
 
 An actor's loop is the whole runtime protocol:
 
-    for each of its steps t:  packets = await inbox.get(t - 1);  out = unit.step(t, packets)
+    for each of its steps t:  packets = await inbox.get(t - 1 - lead);  out = unit.step(t, packets)
                               send one packet (possibly empty) to every neighbour;  record probes
+
+``lead`` is 0 but for the input source, which needs nothing from the mesh (its neighbours' packets are
+empty tokens) and so may run ``Plan.lead`` steps ahead of the actors it feeds.
 
 The transport decides how ``send`` reaches the neighbour's inbox (in memory, or zenoh between
 processes); the actor never knows which.
@@ -74,13 +77,16 @@ class Actor:
         actor_of_core: np.ndarray,
         transport: Transport,
         on_step: Callable[[int], None] | None = None,
+        lead: int = 0,
+        ahead: dict[int, int] | None = None,
     ):
         self.id = actor_id
         self.unit = unit
         unit.group_outputs(actor_id, actor_of_core)
         self.first_step = first_step
         self.neighbours = sorted(neighbours)
-        self.inbox = Inbox(actor_id, neighbours)
+        self.lead = lead
+        self.inbox = Inbox(actor_id, neighbours, ahead)
         self.transport = transport
         self.on_step = on_step
         self.last_step = first_step - 1
@@ -101,18 +107,16 @@ class Actor:
         if self.fused_source is not None:
             return await self.run_fused(n_steps)
         inbox, unit, send, me, neighbours = self.inbox, self.unit, self.transport.send, self.id, self.neighbours
-        stop = self.stop
+        stop, behind = self.stop, 1 + self.lead
         for t in range(self.first_step, self.first_step + n_steps):
             if stop is not None and (last := stop.last()) is not None and t > last:
                 break
-            if inbox.ready(t - 1):
-                packets = inbox.take(t - 1)
+            if inbox.ready(t - behind):
+                packets = inbox.take(t - behind)
                 if t % YIELD_EVERY == 0:
                     await asyncio.sleep(0)
             else:
-                t0 = time.perf_counter()
-                packets = await inbox.get(t - 1)
-                self.barrier_wait_s += time.perf_counter() - t0
+                packets = await self._wait(t - behind)
             out = unit.step(t, packets)
             if out:
                 for nb in neighbours:
@@ -131,6 +135,14 @@ class Actor:
                 self.on_step(t)
             if self.progress is not None:
                 self.progress(t)
+        for s in range(max(self.last_step - self.lead, 0), self.last_step):  # a leader ends where lock-step would:
+            await self._wait(s)  # once its neighbours have taken its packets, up to the last step's
+
+    async def _wait(self, step: int) -> list[Packet]:
+        t0 = time.perf_counter()
+        packets = await self.inbox.get(step)
+        self.barrier_wait_s += time.perf_counter() - t0
+        return packets
 
     async def run_fused(self, n_steps: int) -> None:
         """The same steps as ``run``, for a batch fed by a source alone: the source needs nothing from the

@@ -3,7 +3,9 @@
 An actor may start step t only when it holds the packet of step t-1 from every neighbour (its
 senders, and its receivers, which send empty packets back so nobody runs more than a step ahead: the
 Loihi mesh's neighbour barrier). A neighbour whose first packet is step s0 (0 for an input source, 1
-for cores) is not waited for on earlier steps.
+for cores) is not waited for on earlier steps. The input source needs nothing from the mesh and may
+lead it (``Plan.lead``): its packets, and the tokens sent back to it, may then come ``ahead`` steps
+earlier than the window allows others.
 
 Packets are checked here before they are stored, so a bad one changes nothing: an unknown sender, a
 step outside the window the barrier allows, or a duplicate raises ``PacketError``.
@@ -20,9 +22,10 @@ WINDOW = 2  # how far ahead of the receiver a legal sender can be (the neighbour
 
 
 class Inbox:
-    def __init__(self, owner: int, first_step_of: dict[int, int]):
+    def __init__(self, owner: int, first_step_of: dict[int, int], ahead: dict[int, int] | None = None):
         self.owner = owner
         self.first_step_of = dict(first_step_of)
+        self.window = {src: WINDOW + (ahead or {}).get(src, 0) for src in self.first_step_of}  # per sender
         self._late = max(self.first_step_of.values(), default=0)  # from this step on, every neighbour sends
         self._all = len(self.first_step_of)
         self._pending: dict[int, dict[int, Packet]] = {}
@@ -44,10 +47,11 @@ class Inbox:
                 f"actor {self.owner}: actor {p.src} cannot send step {p.step} (it starts at "
                 f"{self.first_step_of[p.src]})"
             )
-        if not self.done < p.step <= self.done + 1 + WINDOW:
+        hi = self.done + 1 + self.window[p.src]
+        if not self.done < p.step <= hi:
             raise PacketError(
                 f"actor {self.owner}: packet from actor {p.src} for step {p.step} is outside the barrier window "
-                f"({self.done + 1}..{self.done + 1 + WINDOW})"
+                f"({self.done + 1}..{hi})"
             )
         raise PacketError(f"actor {self.owner}: duplicate packet from actor {p.src} for step {p.step}")
 
@@ -56,7 +60,7 @@ class Inbox:
         step, src = p.step, p.src
         s0 = self.first_step_of.get(src)
         got = self._pending.get(step)
-        if s0 is None or step < s0 or not self.done < step <= self.done + 1 + WINDOW or (got and src in got):
+        if s0 is None or step < s0 or not self.done < step <= self.done + 1 + self.window[src] or (got and src in got):
             self._refuse(p)
         if got is None:
             got = self._pending[step] = {}

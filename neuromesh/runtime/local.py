@@ -210,7 +210,8 @@ def build_actors(
         else:
             keep_ids = bool(flat.learning) or any(p.var == "w" for p in net.probes)
             unit = batches[a] = CoreBatch(flat, mapping, plan.actor_cores[a], keep_ids=keep_ids, threads=threads)
-        actor = Actor(a, unit, plan.first_step(a), plan.neighbours[a], plan.actor_of_core, transport)
+        actor = Actor(a, unit, plan.first_step(a), plan.neighbours[a], plan.actor_of_core, transport,
+                      lead=plan.lead(a), ahead=plan.ahead(a))  # fmt: skip
         opts = TraceOptions(counter_every=0) if trace is None else trace.options
         rec = BatchRecorder(net, unit, net.probes, actor=a, link=actor, sink=None if trace is None else trace.sink(a),
                             options=opts, counter_every=opts.counter_every)  # fmt: skip

@@ -18,6 +18,10 @@ from ..mapping import Mapping
 BATCHING = ("core", "worker")
 FIRST_STEP_CORES = 1
 FIRST_STEP_SOURCE = 0
+# steps the input source may run ahead of the actors it feeds. It needs nothing from them, so the barrier
+# only bounds the packets in flight: a lead lets a gateway on another host (a robot) keep the mesh fed over
+# a link whose round trip is many steps long, instead of one step per round trip (docs/deploy.md)
+SOURCE_LEAD = 256
 
 
 @dataclass
@@ -34,6 +38,17 @@ class Plan:
 
     def first_step(self, actor: int) -> int:
         return FIRST_STEP_SOURCE if actor == self.source else FIRST_STEP_CORES
+
+    def lead(self, actor: int) -> int:
+        """How many steps ahead of its neighbours ``actor`` may run: at step t it waits for their packets of
+        step t - 1 - lead. Only the source leads (its packets from them are empty barrier tokens)."""
+        return SOURCE_LEAD if actor == self.source else 0
+
+    def ahead(self, actor: int) -> dict[int, int]:
+        """Per neighbour, how many steps beyond the usual barrier window its packets may come early: a
+        leading source's packets to its receivers, and their tokens back to it."""
+        me = self.lead(actor)
+        return {nb: max(me, self.lead(nb)) for nb in self.neighbours[actor]}
 
     def actors_of_worker(self, w: int) -> list[int]:
         return [a for a, ww in enumerate(self.actor_worker) if ww == w]

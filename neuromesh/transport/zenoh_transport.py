@@ -7,6 +7,10 @@ that worker has sent its packet of the step, then go out as one envelope on
 and must be neither dropped nor batched behind others). Holding them costs nothing in steps: a
 receiver needs every packet of step t anyway before it may start t + 1.
 
+Tokens to the input source (a gateway on a worker of its own) go out only every ACK_EVERY steps and
+at the link's last step: the source needs nothing from the mesh but flow control, and leads it by
+``Plan.lead`` steps (> ACK_EVERY), so each such envelope stands for the steps since the one before.
+
 Receiving (the event-loop thread). Envelopes queue in a zenoh FIFO channel; the worker's loop
 (``pump.PumpLoop``) takes them whenever it would otherwise sleep, blocking on the channel itself
 when there is nothing else to do, so no Python callback thread and no loop wake-up sit between a
@@ -18,8 +22,9 @@ Checks, in order (docs/wire.md has the table):
     ``sender``     key or payload names a worker that does not send here
     ``garbage``    not msgpack;  ``format``: not an envelope;  ``version``: unknown schema version
     ``run``        the payload's run id is not this run's
-    ``step``       the step is outside the window [next, next + 2] (or nothing is due from the sender
-                   at that step); steps older than ``HISTORY`` land here too
+    ``step``       the step is outside the window [next, next + 2] (+ the source's lead on links to or
+                   from its worker; or nothing is due from the sender at that step, or it is a token
+                   to the source off the ACK_EVERY grid); steps older than ``HISTORY`` land here too
     ``packet`` / ``content``  a malformed packet, an actor pair that is not an edge of the plan, a
                    missing or repeated pair, an unknown core or an axon id beyond the core's axons
     ``duplicate``  a byte-identical copy of an envelope already accepted (a replay: harmless)
@@ -54,8 +59,9 @@ from .envelope import EnvelopeError, decode, encode
 
 log = logging.getLogger(__name__)
 
-HISTORY = 256  # steps for which accepted envelopes are remembered, to tell replays from forgeries
-FIFO = 4096  # envelopes the channel holds before zenoh's receiving task waits (no peer is > WINDOW steps ahead)
+HISTORY = 512  # steps for which accepted envelopes are remembered, to tell replays from forgeries
+FIFO = 4096  # envelopes the channel holds before zenoh's receiving task waits (no peer is > window steps ahead)
+ACK_EVERY = 16  # steps between the envelopes of tokens to a leading source (each stands for those since the last)
 DRAIN = 256  # samples handled before the loop gets to run its actors again
 WAKE = "wake"  # the key chunk of the session-local samples that interrupt a blocked wait (pump.py)
 
@@ -147,6 +153,19 @@ class ZenohTransport:
                                    frozenset())  # fmt: skip
         self.senders = sorted(inc)  # workers that send here
         self.receivers = sorted(out)
+        lead = 0 if plan.source is None else plan.lead(plan.source)
+        src_w = None if plan.source is None else self.worker_of[plan.source]
+        self._window = {x: WINDOW + (lead if src_w in (x, me) else 0) for x in inc}  # steps past next, per sender
+        # the source's lead must exceed the acks' spacing (or it would wait for an ack not yet due) and fit
+        # in the replay history
+        assert lead == 0 or ACK_EVERY < lead < HISTORY - WINDOW, (lead, ACK_EVERY, HISTORY)
+
+        def acks(links: dict[int, list]) -> dict[int, int]:
+            """Links that carry only tokens to a leading source -> the last step they carry."""
+            return {w: max(span[a][1] for a, _ in p) for w, p in links.items()
+                    if lead and all(b == plan.source for _, b in p)}  # fmt: skip
+
+        self._acks_out, self._acks_in = acks(out), acks(inc)
         self.last_step = steps  # cores' last step
         # send side (loop thread)
         self._out: dict[tuple[int, int], list] = {}
@@ -194,6 +213,9 @@ class ZenohTransport:
         buf.append((dst, packet))
         if len(buf) == self._out_count[w].at(packet.step):
             del self._out[k]
+            last = self._acks_out.get(w)
+            if last is not None and packet.step % ACK_EVERY and packet.step != last:
+                return  # tokens to a leading source: the next envelope on the grid stands for these too
             data = encode(self.run, self.me, packet.step, buf, self._packer)
             self._pubs[w].put(data)
             self.envelopes_sent += 1
@@ -256,18 +278,24 @@ class ZenohTransport:
         prev = self._seen.get((x, s))
         if prev is not None and prev == data:
             raise EnvelopeError("duplicate", f"a copy of worker {x}'s envelope for step {s}")
-        lo, hi = self._next, self._next + WINDOW
+        lo, hi = self._next, self._next + self._window[x]
         if prev is None and not lo <= s <= hi:
             raise EnvelopeError("step", f"envelope from worker {x} for step {s} is outside the window {lo}..{hi}")
         due = self._in_sched[x].at(s)
         if not due:
             raise EnvelopeError("step", f"worker {x} sends nothing to worker {self.me} at step {s}")
+        acks_to = self._acks_in.get(x)
+        if acks_to is not None and prev is None and (s % ACK_EVERY and s != acks_to or s <= self._last_from.get(x, -1)):
+            raise EnvelopeError("step", f"worker {x} sends the source's tokens at every {ACK_EVERY}th step and at "
+                                        f"{acks_to}, each once: not for step {s}")  # fmt: skip
         self._check_items(x, s, items, due)
         if prev is not None:
             raise MeshAbort(
                 f"two different envelopes for worker {x}, step {s} on {key}: someone else publishes under the "
                 "run's keys (results cannot be trusted; use the secured config, docs/deploy.md)"
             )
+        if acks_to is not None:
+            self._tokens_since(x, s)
         self._pending.setdefault(s, {})[x] = items
         self._seen[(x, s)] = data
         self._seen_order.append((x, s))
@@ -308,6 +336,14 @@ class ZenohTransport:
             raise EnvelopeError(
                 "content", f"envelope from worker {x}, step {s} lacks packets for {sorted(due - got)[:4]}"
             )
+
+    def _tokens_since(self, x: int, s: int) -> None:
+        """File the tokens that worker ``x``'s envelope for step ``s`` stands for: one per pair due at each
+        step since its envelope before (the packets it did not send, all empty)."""
+        for t in range(self._last_from.get(x, -1) + 1, s):
+            due = self._in_sched[x].at(t)
+            if due:
+                self._pending.setdefault(t, {})[x] = tuple((b, Packet(t, a)) for a, b in sorted(due))
 
     def _advance(self) -> None:
         """File every step that is now complete into the inboxes (whose waiting actors the loop then runs)."""

@@ -1,0 +1,97 @@
+"""The input source leads the mesh by Plan.lead steps: it needs nothing from the actors it feeds, so the
+barrier only bounds how far ahead it runs (docs/deploy.md, "A gateway on another host")."""
+
+import asyncio
+
+import numpy as np
+import pytest
+
+from neuromesh.flat import flatten
+from neuromesh.mapping import CoreLimits, map_network
+from neuromesh.packet import Packet, PacketError
+from neuromesh.runtime.actor import Actor
+from neuromesh.runtime.inbox import WINDOW, Inbox
+from neuromesh.runtime.plan import SOURCE_LEAD, make_plan
+from tests.netgen import random_network
+
+L = 8  # a small lead, so the hand trace below stays readable
+
+
+class Silent:
+    """A source unit that never spikes and remembers the steps it took."""
+
+    def __init__(self):
+        self.steps = []
+
+    def group_outputs(self, me, actor_of_core):
+        pass
+
+    def step(self, t, packets):
+        assert packets == [] or all(not len(p.axons) for p in packets)  # tokens only
+        self.steps.append(t)
+        return {}
+
+
+class Sent:
+    def __init__(self):
+        self.packets = []
+
+    def send(self, dst, packet):
+        self.packets.append((dst, packet.step))
+
+
+async def _settle():
+    for _ in range(200):
+        await asyncio.sleep(0)
+
+
+def test_a_leading_source_runs_lead_steps_ahead_of_its_tokens_and_no_further():
+    """Source actor 1 (first step 0) feeds actor 0 (first step 1). At step t it waits for actor 0's token
+    of step t - 1 - L: with no token at all it takes steps 0..L+1 (steps 0 and 1 wait for steps -1 - L
+    and 0, which nobody sends) and stops; each token then lets it take exactly one step more. At its end
+    it waits, as lock-step would, for the tokens up to its last step's predecessor."""
+
+    async def main():
+        unit, out = Silent(), Sent()
+        src = Actor(1, unit, 0, {0: 1}, np.zeros(2, np.int64), out, lead=L, ahead={0: L})
+        task = asyncio.ensure_future(src.run(30))
+        await _settle()
+        assert unit.steps == list(range(L + 2))
+        assert out.packets == [(0, t) for t in range(L + 2)]  # one packet per step, empty ones included
+        for k in range(1, 6):
+            src.inbox.put(Packet(k, 0))
+            await _settle()
+            assert src.last_step == L + 1 + k
+        for k in range(6, 28):  # a receiver's token k follows the source's packet k - 1; steps 0..29 run
+            src.inbox.put(Packet(k, 0))
+            await _settle()
+        assert unit.steps == list(range(30)) and not task.done()  # its end still waits for the token of step 28
+        src.inbox.put(Packet(28, 0))
+        await _settle()
+        assert task.done() and task.exception() is None
+
+    asyncio.run(main())
+
+
+def test_a_receiver_takes_the_source_packets_lead_steps_early_and_no_others():
+    ib = Inbox(0, {1: 0, 2: 1}, ahead={1: L})  # 1: the leading source, 2: a core actor
+    ib.put(Packet(WINDOW + L, 1))  # done = -1: the source's packets may come up to step 1 + WINDOW + L - 1
+    with pytest.raises(PacketError, match=rf"actor 1 for step {WINDOW + L + 1} is outside the barrier window "
+                                          rf"\(0..{WINDOW + L}\)"):  # fmt: skip
+        ib.put(Packet(WINDOW + L + 1, 1))
+    with pytest.raises(PacketError, match=rf"actor 2 for step {WINDOW + 1} is outside the barrier window "
+                                          rf"\(0..{WINDOW}\)"):  # fmt: skip
+        ib.put(Packet(WINDOW + 1, 2))
+    assert ib.missing(1) == [1, 2]  # what was refused was not stored
+
+
+def test_the_plan_gives_the_lead_to_the_source_alone():
+    net, _, _ = random_network(20)
+    flat = flatten(net)
+    mapping = map_network(flat, CoreLimits(max_cx=max(g.cx_per_neuron for g in net.groups.values())))
+    plan = make_plan(mapping, batching="core")
+    assert plan.source is not None and plan.n_actors > 3
+    for a in range(plan.n_actors):
+        assert plan.lead(a) == (SOURCE_LEAD if a == plan.source else 0)
+        want = {nb: SOURCE_LEAD if plan.source in (a, nb) else 0 for nb in plan.neighbours[a]}
+        assert plan.ahead(a) == want
