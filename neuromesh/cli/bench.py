@@ -8,6 +8,7 @@ Examples:
     neuromesh bench --workload B1 --trace --json b1_trace.json  # + recording overhead (spike probes, files)
     neuromesh bench --workload B1 --steps 20000 --workers 1,2,4 --json b1_mesh.json   # worker processes
     neuromesh bench --workload B1 --steps 20000 --threads 1,2 --json b1_threads.json  # one process, 1 and 2 threads
+    neuromesh bench --workload B1 --workers 2 --gateway-delay-ms 0,5,20 --json link.json  # source across a slow link
 
 Output: {"workloads": [{"name", "workers", "cores", "steps", "steps_per_s", "syn_events_per_s",
 "peak_rss_mb", "bytes_per_synapse", "numpy_ref": {"steps_per_s", "syn_events_per_s", "spikes", "syn_events"},
@@ -20,6 +21,9 @@ workloads run on that many worker processes over zenoh (neuromesh/bench/mesh.py)
 loop of peers.md (neuromesh/bench/numpy_ref.py) on the same workload, run right after the engine: the
 targets are quoted against it, and the VM's speed drifts too much for a figure from another hour.
 Its spikes and synaptic events equal the engine's (same network, same input); --no-baseline skips it.
+With --gateway-delay-ms the input source runs on one more worker process whose every link crosses a
+loopback proxy with that one-way delay (neuromesh/bench/delay_link.py); each entry adds "gateway_delay_ms",
+"source_lead_steps" and "lead_bound_steps_per_s", the most a link of that delay allows.
 In one process each entry says its "threads": how many parts of a batch may step at once (default
 numba's thread count; --threads lists several, measured one after the other, the numpy loop once).
 """
@@ -52,15 +56,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="in one process: threads per batch (default numba's thread count)")  # fmt: skip
     parser.add_argument("--workers", default=None, metavar="N[,N...]", type=counts,
                         help="worker processes over zenoh, e.g. 1,2,4 (each with its barrier floor)")  # fmt: skip
+    parser.add_argument("--gateway-delay-ms", default=None, metavar="D[,D...]", type=delays,
+                        help="with --workers N: the input source on a worker of its own, behind links of these "
+                             "one-way delays (ms)")  # fmt: skip
     parser.add_argument("--repeats", type=int, default=1, help="with --workers: runs per figure, best kept")
     parser.add_argument("--no-baseline", action="store_true", help="skip the plain numpy loop run beside the engine")
     parser.add_argument("--trace", action="store_true",
                         help="also measure the recording overhead (spike probes on every group, to files)")  # fmt: skip
 
 
+def delays(text: str) -> list[float]:
+    """``--gateway-delay-ms``: comma-separated finite delays >= 0 (argparse type)."""
+    try:
+        values = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        values = []
+    if not values or not all(0 <= v < 10_000 for v in values):
+        raise argparse.ArgumentTypeError(f"expected delays in ms (0 to 10000) separated by commas, got {text!r}")
+    return values
+
+
 def run(args: argparse.Namespace) -> int:
     names = list(WORKLOADS) if args.workload == "all" else [args.workload]
     results = []
+    if args.gateway_delay_ms is not None:
+        return _run_link(args, names)
     if args.workers:
         return _run_processes(args, names)
     for name in names:
@@ -92,10 +112,33 @@ def run(args: argparse.Namespace) -> int:
                   f"({o['slowdown_pct']:+.1f} % wall, {o['cpu_slowdown_pct']:+.1f} % CPU)",
                   file=sys.stderr)  # fmt: skip
             doc["trace_overhead"].append(o)
-    doc["machine"] = {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform()}
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    write_json(args.json, doc)
-    return 0
+    return _write(args.json, doc)
+
+
+def _run_link(args: argparse.Namespace, names: list[str]) -> int:
+    from ..bench.mesh import bench_gateway_link
+
+    if not args.workers or len(args.workers) != 1:
+        print("neuromesh bench: --gateway-delay-ms needs --workers N (one count: the cores' workers)", file=sys.stderr)
+        return 2
+    (n,) = args.workers
+    results = []
+    for name in names:
+        print(f"bench {name} on {n} workers, the source on one more behind delayed links ...", file=sys.stderr,
+              flush=True)  # fmt: skip
+        try:
+            entries = bench_gateway_link(name, args.steps, n, args.gateway_delay_ms, args.batching, args.max_cx,
+                                         args.repeats)  # fmt: skip
+        except ValueError as e:
+            print(f"neuromesh bench: {name} on {n} workers: {e}", file=sys.stderr)
+            return 2
+        for r in entries:
+            bound = r["lead_bound_steps_per_s"]
+            print(f"  {r['gateway_delay_ms']:g} ms one way: {r['steps_per_s']:.0f} steps/s"
+                  + ("" if bound is None else f" (a {r['source_lead_steps']}-step lead allows {bound:.0f})"),
+                  file=sys.stderr)  # fmt: skip
+        results += entries
+    return _write(args.json, {"workloads": results})
 
 
 def _run_processes(args: argparse.Namespace, names: list[str]) -> int:
@@ -114,8 +157,11 @@ def _run_processes(args: argparse.Namespace, names: list[str]) -> int:
             print(f"  {r['steps_per_s']:.0f} steps/s (barrier floor {floor:.0f}, ratio {r['floor_ratio']}), "
                   f"{r['cpu_ms_per_step']:.3f} ms CPU per step", file=sys.stderr)  # fmt: skip
             results.append(r)
-    machine = {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform()}
-    doc = {"workloads": results, "machine": machine}
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    write_json(args.json, doc)
+    return _write(args.json, {"workloads": results})
+
+
+def _write(path: Path, doc: dict) -> int:
+    doc["machine"] = {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform()}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_json(path, doc)
     return 0
