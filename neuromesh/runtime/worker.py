@@ -328,7 +328,11 @@ class Worker:
         return everything.exception()
 
     async def _watch(self, timeout_s: float, report: Callable[[int], None] | None) -> None:
-        """No step anywhere in this worker for ``timeout_s``: say which envelope is missing and stop."""
+        """No step anywhere in this worker for ``timeout_s``: say which envelope is missing and stop. A worker
+        that holds only the leading input source never stops for this: it waits on nothing but its receivers'
+        tokens, which come every ACK_EVERY of their steps and not at all while it ends ahead of them; a
+        stalled mesh is seen by the workers that wait on its data, and the launcher then aborts the run."""
+        only_leads = all(a.lead for a in self.actors)
         seen, since = -1, time.monotonic()
         while True:
             await asyncio.sleep(min(0.5, timeout_s / 4))
@@ -337,7 +341,7 @@ class Worker:
                 seen, since = progress, time.monotonic()
                 if report is not None:
                     report(self.done_step())
-            elif time.monotonic() - since > timeout_s:
+            elif not only_leads and time.monotonic() - since > timeout_s:
                 step, waiting = self.transport.waiting_for()
                 self._fail(MeshAbort(f"no progress for {timeout_s} s after step {self.done_step()}: step {step} "
                                      f"still waits for envelopes from workers {waiting}"))  # fmt: skip
