@@ -105,3 +105,27 @@ def test_the_block_length_follows_block_s_and_bad_values_are_refused():
     for bad in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="block_s must be a positive number of seconds"):
             _source(block_s=bad)
+
+
+def test_on_processes_the_lag_is_the_receivers_not_the_encodings(clock):
+    """On worker processes the source leads the mesh, so it may encode on time while its receivers fall
+    behind: the lag counts the last step they are known to have completed, as each block is encoded and
+    once more when the run ends (caught_up)."""
+    src = _source()
+    src.last, done = 30, [0]
+    src.receivers_done = lambda: done[0]
+    t0 = clock.now
+    [src.spikes_for(t) for t in range(1, 11)]  # starts the clock: step 10 is due now, the receivers are at 0
+    assert (src.stats()["realtime_lag_end_ms"], src.stats()["realtime_lag_max_ms"]) == (10, 10)
+    done[0] = 9
+    [src.spikes_for(t) for t in range(11, 21)]  # asked 10 ms early (t0 - 10 ms + 9 ms is step 9's time): 1 ms
+    assert clock.now == pytest.approx(t0 + 0.010)
+    assert (src.stats()["realtime_lag_end_ms"], src.stats()["realtime_lag_max_ms"]) == (1, 10)
+    clock.now += 0.050  # the receivers stall at step 12; the block 21..30 is encoded at once, 40 ms late
+    done[0] = 12
+    [src.spikes_for(t) for t in range(21, 31)]
+    assert (src.stats()["realtime_lag_end_ms"], src.stats()["realtime_lag_max_ms"]) == (58, 58)  # 70 - 12 ms
+    clock.now += 0.005
+    done[0] = 30
+    src.caught_up()  # the last token arrives 75 ms after the start: 45 ms after step 30's time
+    assert (src.stats()["realtime_lag_end_ms"], src.stats()["realtime_lag_max_ms"]) == (45, 58)

@@ -25,7 +25,7 @@ class Silent:
     """A source unit that never spikes and remembers the steps it took."""
 
     def __init__(self):
-        self.steps = []
+        self.steps, self.caught = [], False
 
     def group_outputs(self, me, actor_of_core):
         pass
@@ -34,6 +34,9 @@ class Silent:
         assert packets == [] or all(not len(p.axons) for p in packets)  # tokens only
         self.steps.append(t)
         return {}
+
+    def caught_up(self):
+        self.caught = True
 
 
 class Sent:
@@ -70,9 +73,10 @@ def test_a_leading_source_runs_lead_steps_ahead_of_its_tokens_and_no_further():
             src.inbox.put(Packet(k, 0))
             await _settle()
         assert unit.steps == list(range(30)) and not task.done()  # its end still waits for the token of step 28
+        assert src.inbox.latest() == 27 and not unit.caught
         src.inbox.put(Packet(28, 0))
         await _settle()
-        assert task.done() and task.exception() is None
+        assert task.done() and task.exception() is None and unit.caught
 
     asyncio.run(main())
 

@@ -18,10 +18,13 @@ Input policy (every case counted in ``counters``; nothing is silently reordered 
   * a gap longer than the stream's timeout: after the timeout the stream counts as stale — ω = 0 for
     odometry (``odom_stale_steps``), no depth evidence for scans (``scan_stale_steps``) — until data
     resume; a jump forward is otherwise fine (the hold covers it).
-  * paced by the wall clock (``GatewaySource(realtime=True)``), how far the mesh lags the clock: the
-    time between a step's due time and its encoding, in ms, the largest (``realtime_lag_max_ms``) and
-    the last step's (``realtime_lag_end_ms``). A start-up delay leaves a constant lag of a few ms; a
-    mesh slower than real time leaves a growing one.
+  * paced by the wall clock (``GatewaySource(realtime=True)``), how far the mesh lags the clock, in ms,
+    the largest (``realtime_lag_max_ms``) and the last (``realtime_lag_end_ms``). In one process that is
+    the time between a block's last step's due time and its encoding (the batch steps it at once). On
+    processes the source leads the mesh, so it is measured as each block is encoded, and once more when
+    the run ends, from the last step the receivers are known to have completed (their tokens come every
+    16 steps: up to 16 ms more). A start-up delay leaves a constant lag of a few ms; a mesh slower than
+    real time leaves a growing one.
 """
 
 from __future__ import annotations
@@ -340,8 +343,17 @@ class GatewaySource(Source):
         due = self._start + t * self.gateway.config.dt
         if due > now:
             time.sleep(due - now)
-        c, lag_ms = self.gateway.counters, max(0, round((now - due) * 1000))
+        self._lag(now, t if self.receivers_done is None else self.receivers_done())
+
+    def _lag(self, now: float, step: int) -> None:
+        """Count how late ``step`` is at ``now`` (see the module's lag counters)."""
+        c = self.gateway.counters
+        lag_ms = max(0, round((now - self._start - step * self.gateway.config.dt) * 1000))
         c["realtime_lag_end_ms"], c["realtime_lag_max_ms"] = lag_ms, max(lag_ms, c["realtime_lag_max_ms"])
+
+    def caught_up(self) -> None:
+        if self.realtime and self._start is not None and self.receivers_done is not None:
+            self._lag(time.monotonic(), self.receivers_done())
 
     def block(self, t0: int, n: int) -> tuple[np.ndarray, np.ndarray]:
         if self.realtime:

@@ -135,8 +135,10 @@ class Actor:
                 self.on_step(t)
             if self.progress is not None:
                 self.progress(t)
-        for s in range(max(self.last_step - self.lead, 0), self.last_step):  # a leader ends where lock-step would:
-            await self._wait(s)  # once its neighbours have taken its packets, up to the last step's
+        if self.lead:  # a leader (the source) ends where lock-step would: once its receivers took its packets
+            for s in range(max(self.last_step - self.lead, 0), self.last_step):
+                await self._wait(s)
+            unit.caught_up()
 
     async def _wait(self, step: int) -> list[Packet]:
         t0 = time.perf_counter()

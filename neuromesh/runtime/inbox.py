@@ -32,6 +32,7 @@ class Inbox:
         self._want = -1  # the step being waited for
         self._waiter: asyncio.Future | None = None
         self.done = -1  # last step handed out
+        self._latest = -1  # what latest() found last time
 
     def _needed(self, step: int) -> int:
         if step >= self._late:
@@ -70,6 +71,15 @@ class Inbox:
             if not w.done():  # a waiter cancelled by a stopping run is simply dropped
                 w.set_result(None)
             self._waiter = None
+
+    def latest(self) -> int:
+        """The last step whose packets have all arrived, taken or not: how far a leading source's receivers
+        are known to have got (their tokens)."""
+        s = max(self.done, self._latest)
+        while self.ready(s + 1):
+            s += 1
+        self._latest = s
+        return s
 
     def ready(self, step: int) -> bool:
         return len(self._pending.get(step, ())) == self._needed(step)

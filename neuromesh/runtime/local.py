@@ -212,6 +212,8 @@ def build_actors(
             unit = batches[a] = CoreBatch(flat, mapping, plan.actor_cores[a], keep_ids=keep_ids, threads=threads)
         actor = Actor(a, unit, plan.first_step(a), plan.neighbours[a], plan.actor_of_core, transport,
                       lead=plan.lead(a), ahead=plan.ahead(a))  # fmt: skip
+        if a == plan.source:
+            unit.receivers_done = actor.inbox.latest
         opts = TraceOptions(counter_every=0) if trace is None else trace.options
         rec = BatchRecorder(net, unit, net.probes, actor=a, link=actor, sink=None if trace is None else trace.sink(a),
                             options=opts, counter_every=opts.counter_every)  # fmt: skip
@@ -254,6 +256,7 @@ def _fuse(mapping: Mapping, plan: Plan, actors: list[Actor], recorders: list[Bat
         due = batch_rec.next_due(t) if src_rec is None else min(batch_rec.next_due(t), src_rec.next_due(t - 1) + 1)
         return int(min(due, 2**62 if cap is None else t + cap - 1))
 
+    source.receivers_done = None  # the batch steps each block as soon as it is given: no one to wait for
     batch_actor.fused_source = source
     batch_actor.on_block = on_block
     batch_actor.block_limit = limit

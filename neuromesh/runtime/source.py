@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from ..core import kernel as K
@@ -63,6 +65,12 @@ class Source:
 
     max_block: int | None = None  # the most steps it gives at once (None: any; a source paced by the clock: few)
     last: int | None = None  # the last step spikes_for is asked for (build_actors sets it): where encoding ahead stops
+    # stepped by an actor of its own (not fused): the last step its receivers are known to have completed
+    # (build_actors sets it). The source leads them, so how late it encodes says little of how late they step.
+    receivers_done: Callable[[], int] | None = None
+
+    def caught_up(self) -> None:
+        """Told by its actor once the receivers have completed the run (the tokens of its last step)."""
 
     def stats(self) -> dict[str, int]:
         """Counters the source keeps (a gateway's input checks), reported with its worker's result."""

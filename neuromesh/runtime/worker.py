@@ -88,6 +88,9 @@ class _Silent:
     def step(self, t: int, packets: list[Packet]) -> dict:
         return {}
 
+    def caught_up(self) -> None:
+        pass  # as the source it replaces: nothing to report
+
 
 def resolve_source(spec: str):
     """``"package.module:factory"`` -> the factory (called with the mapping, returns a Source)."""
