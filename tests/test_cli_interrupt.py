@@ -59,7 +59,11 @@ def test_a_second_ctrl_c_aborts_in_one_line(tmp_path):
     proc, err, reader = _start(out)
     try:
         os.kill(proc.pid, signal.SIGINT)
-        time.sleep(0.01)
+        # the second once the first was seen: two SIGINTs that arrive while a compiled block runs reach
+        # Python as one (its handler runs between bytecodes), and a slow machine's blocks last ~0.2 s
+        deadline = time.monotonic() + 60
+        while "Ctrl-C again to abort" not in "".join(err) and time.monotonic() < deadline:
+            time.sleep(0.005)
         os.kill(proc.pid, signal.SIGINT)
         rc = proc.wait(120)
     finally:

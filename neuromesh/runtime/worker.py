@@ -14,8 +14,9 @@ Life of a worker (keys in docs/wire.md):
    the worker, its cores and the last completed step in the message), a conflicting envelope, an
    abort from the launcher, no progress for ``step_timeout_s``;
 5. put its result (probe records up to the last completed step, counters, statistics) and wait for
-   the launcher's ``stop`` (or the launcher's token vanishing), so that nothing it sent is lost to an
-   early close; then close the session (always: zenoh.md §1, the exit hang).
+   the launcher's ``stop`` (or the launcher's token vanishing), however long the other workers take, so
+   that nothing it sent is lost to an early close and no peer takes it for lost; then close the session
+   (always: zenoh.md §1, the exit hang).
 """
 
 from __future__ import annotations
@@ -71,7 +72,6 @@ class WorkerOptions:
     config: str | None = None  # zenoh JSON5 file laid under the mesh settings (TLS, credentials, ACL)
     shm: bool = True
     startup_timeout_s: float = 60.0
-    stop_timeout_s: float = 60.0  # how long to wait for the launcher's "stop" after reporting
     trace_dir: str | None = None  # overrides the job's (a worker on another host writes locally)
     threads: int = 1  # parts of each batch stepping at once (a host with cores to spare; CoreBatch.set_parts)
 
@@ -296,10 +296,10 @@ class Worker:
              **tr.stats()},
         )  # fmt: skip
         session.put(keys.result(o.run, me), res.encode(), congestion_control=zenoh.CongestionControl.BLOCK)
-        try:
-            await asyncio.wait_for(self._stopped.wait(), o.stop_timeout_s)
-        except TimeoutError:
-            log.warning("worker %d: no stop from the launcher within %s s; leaving", me, o.stop_timeout_s)
+        # Stay, token and all, until the launcher says stop (or its own token vanishes: _on_member). A worker
+        # whose cores finished long before the others' (a part of the network not linked to theirs) used to
+        # leave after 60 s, and the others, still stepping, took its vanished token for a crash.
+        await self._stopped.wait()
         return EXIT_OK if error is None else EXIT_FAILED
 
     async def _wait_members(self, members: Membership, want: set[str], timeout_s: float) -> set[str]:
