@@ -110,3 +110,20 @@ def test_ctrl_c_on_a_mesh_keeps_what_every_worker_ran(tmp_path):
     tr = trace.open(out)  # the mesh's record: aborted at the launcher, complete up to where every worker got
     assert tr.status == "failed" and "interrupted by SIGINT" in tr.manifest["error"]
     assert tr.end_step >= m["steps"] and all(f.closed for f in tr.files)
+
+
+def test_after_an_abort_only_asyncio_s_unraisable_exceptions_are_dropped():
+    """A second Ctrl-C that lands while the event loop closes leaves it half closed; at exit its __del__
+    raised "Invalid file descriptor: -1" under the one line (seen once in CI). Only asyncio's are dropped."""
+    import asyncio
+    import types
+
+    from neuromesh.cli import _quiet_asyncio
+
+    seen = []
+    hook = _quiet_asyncio(seen.append)
+    loop_del = types.SimpleNamespace(object=asyncio.BaseEventLoop.__del__, exc_value=ValueError("fd -1"))
+    other = types.SimpleNamespace(object=test_ctrl_c_ends_the_run_early_and_keeps_it, exc_value=ValueError("x"))
+    hook(loop_del)
+    hook(other)
+    assert seen == [other]

@@ -91,8 +91,20 @@ def run_checked(args: argparse.Namespace, module, prog: str) -> int:
         # an interrupt inside the event loop leaves tasks whose exception asyncio would report at exit, with a
         # traceback, after this line: noise once the user has chosen to abort
         logging.getLogger("asyncio").disabled = True
+        sys.unraisablehook = _quiet_asyncio(sys.unraisablehook)
         print(f"\n{prog}: interrupted", file=sys.stderr)
         return 130
+
+
+def _quiet_asyncio(previous):
+    """An unraisable-exception hook that drops asyncio's own: an interrupt that lands while an event loop
+    closes leaves it half closed, and its ``__del__`` at exit then prints a traceback after the one line."""
+
+    def hook(unraisable) -> None:
+        if not getattr(unraisable.object, "__module__", "").startswith("asyncio"):
+            previous(unraisable)
+
+    return hook
 
 
 def main(argv: list[str] | None = None) -> int:
