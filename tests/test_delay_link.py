@@ -6,6 +6,8 @@ import socket
 import threading
 import time
 
+import pytest
+
 from neuromesh.bench.delay_link import DelayLink
 from neuromesh.bench.workloads import build
 from neuromesh.cli import main
@@ -26,20 +28,30 @@ def _echo_server() -> tuple[socket.socket, int]:
     return srv, srv.getsockname()[1]
 
 
-def test_the_link_holds_every_byte_for_its_delay_each_way_in_order():
+def _round_trip(link: DelayLink, payload: bytes) -> tuple[bytes, float]:
+    with socket.create_connection(("127.0.0.1", link.port)) as c:
+        t0 = time.monotonic()
+        c.sendall(payload)
+        got = b""
+        while len(got) < len(payload):
+            got += c.recv(65536)
+        return got, time.monotonic() - t0
+
+
+@pytest.mark.parametrize("delay_s, back_s, least", [(0.05, None, 0.1), (0.0, 0.08, 0.08), (0.08, 0.0, 0.08)])
+def test_the_link_holds_every_byte_for_its_delay_each_way_in_order(delay_s, back_s, least):
     srv, port = _echo_server()
-    with srv, DelayLink(("127.0.0.1", port), 0.05) as link:
-        with socket.create_connection(("127.0.0.1", link.port)) as c:
-            payload = bytes(range(256)) * 1000  # several chunks
-            t0 = time.monotonic()
-            c.sendall(payload)
-            got = b""
-            while len(got) < len(payload):
-                got += c.recv(65536)
-            rtt = time.monotonic() - t0
+    payload = bytes(range(256)) * 1000  # several chunks
+    with srv, DelayLink(("127.0.0.1", port), delay_s, back_s) as link:
+        got, rtt = _round_trip(link, payload)
     assert got == payload
-    assert rtt >= 0.1  # held 50 ms on the way there and 50 ms back (a lower bound by construction)
+    assert rtt >= least  # held on the way there and on the way back (a lower bound by construction)
     assert link.bytes == 2 * len(payload)
+
+
+def test_a_negative_delay_is_refused_by_name():
+    with pytest.raises(ValueError, match=r"back_s must be >= 0, got -0.1"):
+        DelayLink(("127.0.0.1", 1), 0.0, -0.1)
 
 
 def test_the_gateway_bench_runs_the_source_across_the_link_with_the_spikes_of_one_process(tmp_path, capsys):

@@ -6,16 +6,15 @@ import asyncio
 import numpy as np
 import pytest
 
+from neuromesh.bench.mesh import run_behind_link
 from neuromesh.bench.workloads import build
 from neuromesh.flat import flatten
 from neuromesh.mapping import CoreLimits, map_network
 from neuromesh.packet import Packet, PacketError
 from neuromesh.runtime.actor import Actor
 from neuromesh.runtime.inbox import WINDOW, Inbox
-from neuromesh.runtime.launcher import run_processes
 from neuromesh.runtime.local import run_local
 from neuromesh.runtime.plan import SOURCE_LEAD, make_plan
-from neuromesh.transport.zenoh_transport import ACK_EVERY
 from tests.netgen import random_network
 
 L = 8  # a small lead, so the hand trace below stays readable
@@ -107,12 +106,12 @@ def test_the_plan_gives_the_lead_to_the_source_alone():
 
 def test_a_worker_holding_only_the_source_does_not_take_a_slow_mesh_for_a_stalled_one():
     """The source's worker sees its receivers' tokens every ACK_EVERY of their steps, and none while it
-    waits, ahead of them, at its end. On a mesh slower than ACK_EVERY steps per step timeout (B1 cut into
-    ~235 one-core actors on one worker: a few steps a second) its watchdog used to stop the run."""
+    waits, ahead of them, at its end. Its watchdog used to stop the run when they came later than the step
+    timeout. Here they are held 1 s on their way back (under the 2 s lease), against a 0.4 s timeout, while
+    the source's spikes go without delay: a lower bound by construction, whatever the machine's speed."""
     net, sched, _ = build("B1", 40)
-    r = run_processes(net, 40, workers=1, schedule=sched, limits=CoreLimits(max_cx=64), batching="core",
-                      gateway_worker=True, step_timeout_s=1.0)  # fmt: skip
+    r = run_behind_link(net, sched, 40, 1, CoreLimits(max_cx=1024), "worker", 0.0, back_s=1.0, step_timeout_s=0.4)
     assert r.ok and r.steps == 40
-    assert r.steps_per_s < ACK_EVERY / 1.0  # slow enough that the test means something
-    local = run_local(net, 40, schedule=sched, limits=CoreLimits(max_cx=64))
+    assert r.wall_s > 1.0  # the run did wait for the held tokens
+    local = run_local(net, 40, schedule=sched, limits=CoreLimits(max_cx=1024))
     np.testing.assert_array_equal(r.counters, local.counters)

@@ -1,8 +1,9 @@
 """A TCP link with a fixed one-way delay, on loopback: a robot's Wi-Fi between a gateway and the mesh.
 
 No root and no ``tc netem`` needed: a forwarding proxy on 127.0.0.1 holds every chunk it reads for
-``delay_s`` before writing it on, in each direction, in order. A zenoh peer that connects to the proxy's
-port instead of a worker's endpoint then sees a link with that latency (bandwidth is the host's).
+``delay_s`` before writing it on, in each direction, in order (``back_s``, if given, for the replies: an
+uplink slower than its downlink). A zenoh peer that connects to the proxy's port instead of a worker's
+endpoint then sees a link with that latency (bandwidth is the host's).
 """
 
 from __future__ import annotations
@@ -19,10 +20,12 @@ CHUNK = 1 << 16
 class DelayLink:
     """``with DelayLink(("127.0.0.1", port), 0.005) as link:`` connect to ``link.endpoint``."""
 
-    def __init__(self, target: tuple[str, int], delay_s: float):
-        if not delay_s >= 0:
-            raise ValueError(f"delay_s must be >= 0, got {delay_s}")
-        self.target, self.delay_s = target, delay_s
+    def __init__(self, target: tuple[str, int], delay_s: float, back_s: float | None = None):
+        back_s = delay_s if back_s is None else back_s
+        for name, v in (("delay_s", delay_s), ("back_s", back_s)):
+            if not v >= 0:
+                raise ValueError(f"{name} must be >= 0, got {v}")
+        self.target, self.delay_s, self.back_s = target, delay_s, back_s
         self.port = free_ports(1)[0]
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
         self.bytes = 0  # forwarded, both directions
@@ -64,15 +67,16 @@ class DelayLink:
         except OSError:  # the target is not listening (yet): the client retries, as it would a real link
             writer.close()
             return
-        await asyncio.gather(self._pipe(reader, up_w), self._pipe(up_r, writer), return_exceptions=True)
+        await asyncio.gather(self._pipe(reader, up_w, self.delay_s), self._pipe(up_r, writer, self.back_s),
+                             return_exceptions=True)  # fmt: skip
 
-    async def _pipe(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+    async def _pipe(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter, delay_s: float) -> None:
         """Read as it comes, write each chunk ``delay_s`` after it was read (a queue keeps the order)."""
         held: asyncio.Queue = asyncio.Queue()
 
         async def read() -> None:
             while data := await reader.read(CHUNK):
-                held.put_nowait((time.monotonic() + self.delay_s, data))
+                held.put_nowait((time.monotonic() + delay_s, data))
             held.put_nowait((0.0, b""))
 
         async def write() -> None:

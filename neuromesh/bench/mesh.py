@@ -75,7 +75,7 @@ def bench_gateway_link(
     net, sched, steps = build(name, steps)
     out = []
     for d in delays_ms:
-        runs = [_behind_link(net, sched, steps, workers, _limits(name, max_cx), batching, d / 1e3)
+        runs = [run_behind_link(net, sched, steps, workers, _limits(name, max_cx), batching, d / 1e3)
                 for _ in range(repeats)]  # fmt: skip
         r = _best(runs)
         out.append(entry(name, "processes", r, steps, batching, workers, workers + 1) | {
@@ -88,9 +88,20 @@ def bench_gateway_link(
     return out
 
 
-def _behind_link(net, sched, steps: int, workers: int, limits: CoreLimits, batching: str, delay_s: float) -> MeshResult:
+def run_behind_link(
+    net,
+    sched,
+    steps: int,
+    workers: int,
+    limits: CoreLimits,
+    batching: str,
+    delay_s: float,
+    back_s: float | None = None,
+    **run,
+) -> MeshResult:
     """One run: the launcher spawns the core workers; the source's worker is started here, its every link
-    through a DelayLink (it connects to all the others, so all its traffic crosses one)."""
+    through a DelayLink (it connects to all the others, so all its traffic crosses one). ``back_s`` delays
+    what reaches the source's worker, if not by ``delay_s``; ``run`` goes to run_processes."""
     procs: list[subprocess.Popen] = []
     with ExitStack() as links:
 
@@ -98,14 +109,14 @@ def _behind_link(net, sched, steps: int, workers: int, limits: CoreLimits, batch
             connect = []
             for ep in [info.launcher, *(info.workers[k] for k in sorted(info.workers))]:
                 host, port = ep.split("/", 1)[1].rsplit(":", 1)
-                connect += ["--connect", links.enter_context(DelayLink((host, int(port)), delay_s)).endpoint]
+                connect += ["--connect", links.enter_context(DelayLink((host, int(port)), delay_s, back_s)).endpoint]
             cmd = [sys.executable, "-m", "neuromesh.cli.worker", "--run", info.run_id, "--worker", str(workers),
                    "--listen", f"tcp/127.0.0.1:{free_ports(1)[0]}", *connect]  # fmt: skip
             procs.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
 
         try:
             return run_processes(net, steps, workers=workers, schedule=sched, limits=limits, batching=batching,
-                                 gateway_worker=True, spawn=list(range(workers)), on_ready=start)  # fmt: skip
+                                 gateway_worker=True, spawn=list(range(workers)), on_ready=start, **run)  # fmt: skip
         finally:
             for p in procs:
                 try:
