@@ -88,3 +88,23 @@ def test_input_source_in_a_process_of_its_own(tmp_path):
     assert gw["envelopes_sent"] == steps * len(fed)  # the source's steps 0 .. steps - 1
     assert gw["envelopes_received"] == len(fed) * (steps // ACK_EVERY + 1)  # cores' steps 1 .. steps
     assert not gw["rejected"]
+
+
+def test_a_worker_sends_no_tokens_where_another_path_bounds_its_receiver():
+    """Seed 20 on 4 workers: worker 1 sends no spikes to worker 2 and 2 none to 3, but each reaches the
+    other through worker 0 in two steps (plan.bounded_tokens), so those links carry no envelopes at all.
+    Each worker sends one envelope per step to each worker that waits for one of its actors."""
+    net, sched, steps, limits = _setup(20)
+    r = run_processes(net, steps, workers=4, schedule=sched, limits=limits)
+    assert r.ok and r.steps == steps
+    assert_matches_reference(net, sched, steps, r)
+    plan, w_of = r.plan, r.plan.actor_worker
+    to = {w: set() for w in range(4)}  # worker -> the workers it sends to
+    for a in range(plan.n_actors):
+        to[w_of[a]] |= {w_of[b] for b in plan.receivers(a)} - {w_of[a]}
+    assert {(x, y) for x in to for y in to[x] if x not in to[y]} == {(2, 1), (3, 2)}  # spikes, no tokens back
+    for w in range(4):  # a source sends at steps 0 .. steps - 1, cores at 1 .. steps
+        sent = sum(len({t for a in plan.actors_of_worker(w) if x in {w_of[b] for b in plan.receivers(a)}
+                        for t in range(plan.first_step(a), plan.first_step(a) + steps)}) for x in to[w])  # fmt: skip
+        assert r.workers[w]["envelopes_sent"] == sent, w
+    assert all(not w["rejected"] for w in r.workers)

@@ -3,7 +3,7 @@
 An actor's loop is the whole runtime protocol:
 
     for each of its steps t:  packets = await inbox.get(t - 1 - lead);  out = unit.step(t, packets)
-                              send one packet (possibly empty) to every neighbour;  record probes
+                              send one packet (possibly empty) to every receiver;  record probes
 
 ``lead`` is 0 but for the input source, which needs nothing from the mesh (its neighbours' packets are
 empty tokens) and so may run ``Plan.lead`` steps ahead of the actors it feeds.
@@ -79,12 +79,15 @@ class Actor:
         on_step: Callable[[int], None] | None = None,
         lead: int = 0,
         ahead: dict[int, int] | None = None,
+        receivers: list[int] | None = None,
     ):
+        """``neighbours``: the actors it waits for -> their first step; ``receivers``: those it sends to
+        (by default the same: Plan.receivers leaves out the tokens another path makes redundant)."""
         self.id = actor_id
         self.unit = unit
         unit.group_outputs(actor_id, actor_of_core)
         self.first_step = first_step
-        self.neighbours = sorted(neighbours)
+        self.receivers = sorted(neighbours if receivers is None else receivers)
         self.lead = lead
         self.inbox = Inbox(actor_id, neighbours, ahead)
         self.transport = transport
@@ -106,7 +109,7 @@ class Actor:
             return
         if self.fused_source is not None:
             return await self.run_fused(n_steps)
-        inbox, unit, send, me, neighbours = self.inbox, self.unit, self.transport.send, self.id, self.neighbours
+        inbox, unit, send, me, receivers = self.inbox, self.unit, self.transport.send, self.id, self.receivers
         stop, behind = self.stop, 1 + self.lead
         for t in range(self.first_step, self.first_step + n_steps):
             if stop is not None and (last := stop.last()) is not None and t > last:
@@ -119,7 +122,7 @@ class Actor:
                 packets = await self._wait(t - behind)
             out = unit.step(t, packets)
             if out:
-                for nb in neighbours:
+                for nb in receivers:
                     p = out.get(nb)
                     if p is None:
                         send(nb, Packet(t, me))
@@ -127,9 +130,9 @@ class Actor:
                         send(nb, p)
                         self.bytes_sent += p.axons.nbytes
             else:
-                for nb in neighbours:
+                for nb in receivers:
                     send(nb, Packet(t, me))
-            self.packets_sent += len(neighbours)
+            self.packets_sent += len(receivers)
             self.last_step = t
             if self.on_step is not None:
                 self.on_step(t)

@@ -1,11 +1,11 @@
 """The per-actor barrier: collect, for each step, the packet of every neighbour.
 
 An actor may start step t only when it holds the packet of step t-1 from every neighbour (its
-senders, and its receivers, which send empty packets back so nobody runs more than a step ahead: the
-Loihi mesh's neighbour barrier). A neighbour whose first packet is step s0 (0 for an input source, 1
-for cores) is not waited for on earlier steps. The input source needs nothing from the mesh and may
-lead it (``Plan.lead``): its packets, and the tokens sent back to it, may then come ``ahead`` steps
-earlier than the window allows others.
+senders, and its receivers, which send empty packets back so nobody runs beyond their window: the
+Loihi mesh's neighbour barrier; Plan leaves out those another path makes redundant). A neighbour
+whose first packet is step s0 (0 for an input source, 1 for cores) is not waited for on earlier
+steps. The input source needs nothing from the mesh and may lead it (``Plan.lead``): its packets, and
+the tokens sent back to it, may then come ``ahead`` steps earlier than the window allows others.
 
 Packets are checked here before they are stored, so a bad one changes nothing: an unknown sender, a
 step outside the window the barrier allows, or a duplicate raises ``PacketError``.

@@ -211,7 +211,7 @@ def build_actors(
             keep_ids = bool(flat.learning) or any(p.var == "w" for p in net.probes)
             unit = batches[a] = CoreBatch(flat, mapping, plan.actor_cores[a], keep_ids=keep_ids, threads=threads)
         actor = Actor(a, unit, plan.first_step(a), plan.neighbours[a], plan.actor_of_core, transport,
-                      lead=plan.lead(a), ahead=plan.ahead(a))  # fmt: skip
+                      lead=plan.lead(a), ahead=plan.ahead(a), receivers=plan.receivers(a))  # fmt: skip
         if a == plan.source:
             unit.receivers_done = actor.inbox.latest
         opts = TraceOptions(counter_every=0) if trace is None else trace.options

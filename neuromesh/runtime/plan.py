@@ -3,8 +3,14 @@
 Cores are grouped into actors per worker: one actor per core (``batching="core"``, Loihi's picture,
 every core its own asyncio task) or one per worker (``batching="worker"``: the same arithmetic with
 the per-core overhead paid once per step). All input ports belong to one source actor (the gateway).
-Two actors are neighbours when spikes flow between their cores in either direction; the barrier is
-kept along every such edge in both directions.
+
+Each step an actor sends a packet to every actor it waits for, and waits for every actor it sends to:
+to a receiver of its spikes, the packet says it completed the step; from that receiver, an empty packet
+(a token) says the spikes were taken, so that the sender never runs beyond the receiver's inbox window.
+A token is left out where another path already bounds the sender: if b sends no spikes to a, a's spikes
+to b need no token back when b's spikes reach a through some c (b -> c -> a). Then a, at step t, waits
+for c's step t - 1, which waited for b's t - 2, so a is at most two steps ahead of b: inside the
+window (inbox.WINDOW). SLAM on 4 workers loses one of its 8 envelopes a step this way.
 """
 
 from __future__ import annotations
@@ -29,8 +35,12 @@ class Plan:
     actor_cores: list[list[int]]  # per actor: its cores (chip cores, or input ports for the source)
     actor_worker: list[int]  # per actor: the worker (process) that runs it
     actor_of_core: np.ndarray  # per core / port
-    neighbours: list[dict[int, int]]  # per actor: neighbour actor -> that neighbour's first step
+    neighbours: list[dict[int, int]]  # per actor: the actors whose packets it waits for -> their first step
     source: int | None  # the input source actor, if the network has input groups
+
+    def receivers(self, actor: int) -> list[int]:
+        """The actors ``actor`` sends a packet to every step (those that wait for it)."""
+        return [b for b in range(self.n_actors) if actor in self.neighbours[b]]
 
     @property
     def n_actors(self) -> int:
@@ -83,15 +93,30 @@ def make_plan(mapping: Mapping, worker_of_core: np.ndarray | None = None, batchi
     actor_of_core = np.zeros(mapping.n_total, np.int64)
     for a, cs in enumerate(actor_cores):
         actor_of_core[cs] = a
-    edges = set()
+    spikes = set()
     for d, senders in enumerate(mapping.senders_to()):
         for s in senders:
             a, b = int(actor_of_core[s]), int(actor_of_core[d])
             if a != b:
-                edges.add((a, b))
-                edges.add((b, a))
-    first = [FIRST_STEP_SOURCE if a == source else FIRST_STEP_CORES for a in range(len(actor_cores))]
-    neighbours: list[dict[int, int]] = [{} for _ in actor_cores]
-    for a, b in edges:
+                spikes.add((a, b))
+    return Plan(actor_cores, actor_worker, actor_of_core, waits(spikes, len(actor_cores), source), source)
+
+
+def waits(spikes: set[tuple[int, int]], n_actors: int, source: int | None) -> list[dict[int, int]]:
+    """Per actor, the actors it waits for -> their first step: those that send it spikes, and those it
+    sends spikes to, unless another path bounds them (bounded_tokens)."""
+    first = [FIRST_STEP_SOURCE if a == source else FIRST_STEP_CORES for a in range(n_actors)]
+    neighbours: list[dict[int, int]] = [{} for _ in range(n_actors)]
+    for a, b in spikes | {(b, a) for a, b in spikes - bounded_tokens(spikes, source)}:
         neighbours[b][a] = first[a]
-    return Plan(actor_cores, actor_worker, actor_of_core, neighbours, source)
+    return neighbours
+
+
+def bounded_tokens(spikes: set[tuple[int, int]], source: int | None) -> set[tuple[int, int]]:
+    """The spike edges (a, b) whose tokens back, b -> a, are left out: b sends no spikes to a, but to some
+    c that sends spikes to a (a path of two lock-step links; the leading source bounds nothing)."""
+    core = {(a, b) for a, b in spikes if source not in (a, b)}
+    out_of: dict[int, set[int]] = {}
+    for a, b in core:
+        out_of.setdefault(a, set()).add(b)
+    return {(a, b) for a, b in core if (b, a) not in spikes and any((c, a) in core for c in out_of.get(b, ()))}

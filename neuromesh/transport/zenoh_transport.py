@@ -138,7 +138,7 @@ class ZenohTransport:
         out: dict[int, list] = {}
         inc: dict[int, list] = {}
         for b in range(plan.n_actors):
-            for a in plan.neighbours[b]:  # b receives from a (and, the plan being symmetric, sends to it)
+            for a in plan.neighbours[b]:  # b receives from a
                 wa, wb = self.worker_of[a], self.worker_of[b]
                 if wa == wb:
                     continue
