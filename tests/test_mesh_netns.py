@@ -9,6 +9,7 @@ import json
 import os
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -84,6 +85,26 @@ def _finish(*procs: subprocess.Popen, timeout: float = 60) -> list[str]:
     return out
 
 
+def _ends(procs: list[subprocess.Popen], t0: float, timeout: float) -> list[tuple[float, str]]:
+    """(seconds from ``t0`` to its exit, its stderr) of each process, each read in a thread of its own so
+    that none waits on a full pipe while another is read."""
+    out: list = [(float(timeout), "")] * len(procs)
+
+    def read(i: int, p: subprocess.Popen) -> None:
+        try:
+            err = p.communicate(timeout=timeout)[1].decode()
+            out[i] = (round(time.monotonic() - t0, 2), err)
+        except subprocess.TimeoutExpired:
+            pass
+
+    threads = [threading.Thread(target=read, args=(i, p)) for i, p in enumerate(procs)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return out
+
+
 class _ByName:
     """The reader's probes, indexed like a RunResult (what assert_matches_reference takes)."""
 
@@ -126,12 +147,14 @@ def test_link_down_stops_both_sides_within_the_lease(hosts, tmp_path):
         time.sleep(0.5)
         t_down = time.monotonic()
         _ip("-n", hosts["b"], "link", "set", hosts["vb"], "down")
-        err_a, err_b = _finish(launcher, worker, timeout=30)
-        took = time.monotonic() - t_down
+        (took_a, err_a), (took_b, err_b) = _ends([launcher, worker], t_down, timeout=30)
+        exited = {"launcher": took_a, "worker": took_b}
+        took = max(took_a, took_b)
     finally:
         _finish(launcher, worker, timeout=1)
     assert launcher.returncode == 1, err_a[-3000:]
     assert "worker 1 (cores 1-2) lost" in err_a or "worker 1 (cores 2) lost" in err_a, err_a[-3000:]
     assert worker.returncode == 1, err_b[-3000:]
     assert "lost" in err_b or "launcher is gone" in err_b, err_b[-3000:]
-    assert took < LEASE_MS / 1000 + 6.0, f"{took:.1f} s from link down to both sides' exit"
+    assert took < LEASE_MS / 1000 + 6.0, (f"{took:.1f} s from link down to both sides' exit ({exited}); "
+                                          f"launcher: {err_a[-1500:]}\nworker: {err_b[-1500:]}")  # fmt: skip
