@@ -14,7 +14,8 @@ many others (SLAM's head-direction ring, map, likelihood dither and Bayesian cor
 the source. A greedy search moves single cores, and swaps pairs of cores, between workers: first to
 fewer pairs and fewer core-to-core links across workers, then to evener loads with no more pairs, never
 above ``SLACK`` over the mean load. Its result is kept only if it has fewer pairs than the runs; where
-every core talks to every other (B1) the runs stay. SLAM on 4 workers: 12 envelopes a step become 8.
+every core talks to every other (B1) the runs stay. SLAM on 4 workers: 12 envelopes a step become 8 (7 once
+the plan leaves out the tokens another path bounds, plan.bounded_tokens).
 The search is deterministic, so the launcher and a reader of the resource report see the same placement.
 It runs on networks of up to ``PAIR_SEARCH_MAX_CORES`` cores (a round of swaps weighs cores² changes, ~1 s
 at 64); larger ones (B2: 2703 cores) keep the runs, or take a placement file.
