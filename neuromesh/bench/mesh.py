@@ -88,17 +88,8 @@ def bench_gateway_link(
     return out
 
 
-def run_behind_link(
-    net,
-    sched,
-    steps: int,
-    workers: int,
-    limits: CoreLimits,
-    batching: str,
-    delay_s: float,
-    back_s: float | None = None,
-    **run,
-) -> MeshResult:
+def run_behind_link(net, sched, steps: int, workers: int, limits: CoreLimits, batching: str, delay_s: float,
+                    back_s: float | None = None, **run) -> MeshResult:  # fmt: skip
     """One run: the launcher spawns the core workers; the source's worker is started here, its every link
     through a DelayLink (it connects to all the others, so all its traffic crosses one). ``back_s`` delays
     what reaches the source's worker, if not by ``delay_s``; ``run`` goes to run_processes."""

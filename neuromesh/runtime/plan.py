@@ -4,13 +4,13 @@ Cores are grouped into actors per worker: one actor per core (``batching="core"`
 every core its own asyncio task) or one per worker (``batching="worker"``: the same arithmetic with
 the per-core overhead paid once per step). All input ports belong to one source actor (the gateway).
 
-Each step an actor sends a packet to every actor it waits for, and waits for every actor it sends to:
-to a receiver of its spikes, the packet says it completed the step; from that receiver, an empty packet
-(a token) says the spikes were taken, so that the sender never runs beyond the receiver's inbox window.
-A token is left out where another path already bounds the sender: if b sends no spikes to a, a's spikes
-to b need no token back when b's spikes reach a through some c (b -> c -> a). Then a, at step t, waits
-for c's step t - 1, which waited for b's t - 2, so a is at most two steps ahead of b: inside the
-window (inbox.WINDOW). SLAM on 4 workers loses one of its 8 envelopes a step this way.
+Each step an actor sends a packet to each actor its cores send spikes to (the packet, empty or not, says
+it completed the step), and an empty packet (a token) back to each actor that sends it spikes, so that
+that sender never runs beyond its inbox window. A token is left out where another path already bounds
+the sender: if b sends no spikes to a, a's spikes to b need no token back when b's spikes reach a
+through some c (b -> c -> a). Then a, at step t, waits for c's step t - 1, which waited for b's t - 2,
+so a is at most two steps ahead of b: inside the window (inbox.WINDOW). SLAM on 4 workers loses one of
+its 8 envelopes a step this way.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..mapping import Mapping
+from .inbox import WINDOW
 
 BATCHING = ("core", "worker")
 FIRST_STEP_CORES = 1
@@ -115,6 +116,7 @@ def waits(spikes: set[tuple[int, int]], n_actors: int, source: int | None) -> li
 def bounded_tokens(spikes: set[tuple[int, int]], source: int | None) -> set[tuple[int, int]]:
     """The spike edges (a, b) whose tokens back, b -> a, are left out: b sends no spikes to a, but to some
     c that sends spikes to a (a path of two lock-step links; the leading source bounds nothing)."""
+    assert WINDOW >= 2, "a path of two links bounds a sender two steps ahead"
     core = {(a, b) for a, b in spikes if source not in (a, b)}
     out_of: dict[int, set[int]] = {}
     for a, b in core:
