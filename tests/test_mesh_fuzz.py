@@ -14,6 +14,7 @@ from neuromesh.mapping import CoreLimits
 from neuromesh.runtime.launcher import MeshError, MeshInfo, run_processes
 from neuromesh.runtime.local import run_local
 from neuromesh.transport import keys
+from neuromesh.transport.envelope import BUNDLE
 from neuromesh.transport.zenoh_config import mesh_config
 from neuromesh.transport.zenoh_transport import ACK_EVERY
 from tests.meshutil import CHAIN_LIMITS, chain_net, processes_of
@@ -61,9 +62,10 @@ class Intruder(threading.Thread):
         finally:
             self.done.set()
 
-    def put(self, s: zenoh.Session, reason: str, key: str, payload: bytes) -> None:
+    def put(self, s: zenoh.Session, reason: str, key: str, payload: bytes, n: int = 1) -> None:
+        """``n``: the rejections ``payload`` is due (a bundle's envelopes are each rejected)."""
         s.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK)
-        self.sent[reason] = self.sent.get(reason, 0) + 1
+        self.sent[reason] = self.sent.get(reason, 0) + n
 
 
 def _last_step(captured: list[tuple[str, bytes]]) -> int:
@@ -97,6 +99,8 @@ def fuzz(intr: Intruder, s: zenoh.Session) -> None:
         intr.put(s, "sender", keys.spikes(run, dst, 99), msgpack.packb([2, run, 99, 5, []]))
         intr.put(s, "sender", keys.spikes(run, dst, "x"), b"")
         intr.put(s, "step", k, msgpack.packb([2, run, src, 10**9, []]))
+        intr.put(s, "format", k, msgpack.packb(["bundle", [b"\xc1"] * (BUNDLE + 1)]))  # too many to look at
+        intr.put(s, "garbage", k, msgpack.packb(["bundle", [b"\xc1 x", b"\xc1 y"]]), n=2)  # each one rejected
     # forged copies of real envelopes (same sender and step, so inside the window or just accepted)
     forged = 0
     for key, data in real[-40:]:
@@ -117,6 +121,7 @@ def fuzz(intr: Intruder, s: zenoh.Session) -> None:
         for reason, its in bad.items():
             intr.put(s, reason, key, msgpack.packb([2, run_, src, step, its], use_bin_type=True))
         intr.put(s, "duplicate", key, data)  # a byte-identical replay (or 'step' once it is old)
+        intr.put(s, "duplicate", key, msgpack.packb(["bundle", [data, data]]), n=2)  # replayed in a bundle
         forged += 1
     assert forged > 0
 

@@ -15,6 +15,8 @@ from neuromesh.runtime.actor import Actor
 from neuromesh.runtime.inbox import WINDOW, Inbox
 from neuromesh.runtime.local import run_local
 from neuromesh.runtime.plan import SOURCE_LEAD, make_plan
+from neuromesh.transport.envelope import BUNDLE
+from neuromesh.transport.zenoh_transport import BUNDLE_AHEAD
 from tests.netgen import random_network
 
 L = 8  # a small lead, so the hand trace below stays readable
@@ -115,3 +117,22 @@ def test_a_worker_holding_only_the_source_does_not_take_a_slow_mesh_for_a_stalle
     assert r.wall_s > 1.0  # the run did wait for the held tokens
     local = run_local(net, 40, schedule=sched, limits=CoreLimits(max_cx=1024))
     np.testing.assert_array_equal(r.counters, local.counters)
+
+
+def test_a_source_far_ahead_sends_its_envelopes_in_bundles():
+    """With its receivers' tokens held 1 s on the way back, the source's worker knows none for 1 s by
+    construction, and takes its steps 0 .. L + 1 meanwhile. From step BUNDLE_AHEAD on it is that far
+    ahead of the last token (none: step -1), so its envelopes go BUNDLE to a message: at least
+    (L + 2 - BUNDLE_AHEAD) // BUNDLE full bundles, each BUNDLE - 1 messages fewer. The spikes are those of
+    one process (every held envelope arrived)."""
+    steps = 600
+    net, sched, _ = build("B1", steps)
+    r = run_behind_link(net, sched, steps, 1, CoreLimits(max_cx=1024), "worker", 0.0, back_s=1.0)
+    assert r.ok and r.steps == steps
+    local = run_local(net, steps, schedule=sched, limits=CoreLimits(max_cx=1024))
+    np.testing.assert_array_equal(r.counters, local.counters)
+    gw = r.workers[1]
+    assert gw["envelopes_sent"] == steps  # one fed worker, the source's steps 0 .. steps - 1
+    saved = (SOURCE_LEAD + 2 - BUNDLE_AHEAD) // BUNDLE * (BUNDLE - 1)
+    assert gw["messages_sent"] <= steps - saved, (gw["messages_sent"], saved)
+    assert r.workers[0]["envelopes_received"] >= steps and not r.workers[0]["rejected"]

@@ -16,7 +16,7 @@ import pytest
 
 from neuromesh.packet import Packet, PacketError
 from neuromesh.packet import decode as decode_packet
-from neuromesh.transport.envelope import EnvelopeError, decode, encode
+from neuromesh.transport.envelope import BUNDLE, EnvelopeError, bundle, decode, encode, unbundle
 
 
 def _u32(xs) -> bytes:
@@ -120,6 +120,35 @@ def test_encode_decode_roundtrip_and_garbage():
     with pytest.raises(EnvelopeError) as e:
         decode(b"\xc1\xff")
     assert e.value.reason == "garbage"
+
+
+def test_a_bundle_carries_each_envelope_as_its_own_bytes():
+    packer = msgpack.Packer(use_bin_type=True)
+    envs = [encode("run-1", 3, t, [(0, Packet(t, 5))], packer) for t in range(BUNDLE)]
+    assert bundle(envs[:1], packer) == envs[0]  # one envelope goes as itself
+    for n in (2, BUNDLE):
+        data = bundle(envs[:n], packer)
+        assert msgpack.unpackb(data) == ["bundle", envs[:n]]  # the schema of docs/wire.md
+        assert unbundle(data) == envs[:n]
+        assert [decode(e).step for e in unbundle(data)] == list(range(n))
+    assert unbundle(envs[0]) == [envs[0]]
+
+
+@pytest.mark.parametrize("obj", [["bundle", []], ["bundle", [b"x"]], ["bundle", [b"x"] * (BUNDLE + 1)]])
+def test_a_bundle_of_fewer_than_2_or_more_than_bundle_envelopes_is_refused(obj):
+    with pytest.raises(EnvelopeError, match=rf"a bundle holds 2 to {BUNDLE} envelopes, got {len(obj[1])}") as e:
+        unbundle(msgpack.packb(obj))
+    assert e.value.reason == "format"
+
+
+@pytest.mark.parametrize("obj", [["bundel", [b"x", b"y"]], ["bundle", [b"x", 5]], ["bundle", "xy"], [1, 2]])
+def test_what_is_not_a_bundle_is_one_envelope_that_decode_refuses(obj):
+    data = msgpack.packb(obj, use_bin_type=True)
+    assert unbundle(data) == [data]
+    with pytest.raises(EnvelopeError) as e:
+        decode(data)
+    assert e.value.reason in {"format", "version"}  # an array of 2 whose first item is not the version 2
+    assert unbundle(b"\x92\xc1") == [b"\x92\xc1"]  # an array of 2 that is not msgpack: garbage for decode
 
 
 @pytest.mark.parametrize(

@@ -14,6 +14,14 @@ The envelope holds one packet for every (sending actor, receiving actor) pair be
 workers, empty ones included: the packets are the barrier tokens, so an envelope is complete or it is
 wrong. ``decode`` checks only the structure; what depends on the run (sender, window, actors, cores,
 axons) is checked by the receiver, which knows the plan.
+
+A zenoh message carries one envelope, or a *bundle* of 2 to BUNDLE of them, each as its own bytes:
+
+    ["bundle", [envelope, envelope, ...]]
+
+A leading input source far enough ahead of its receivers sends bundles (zenoh_transport), so that its
+zenoh messages do not cost a step each. The receiver checks each envelope of a bundle as if it had come
+alone.
 """
 
 from __future__ import annotations
@@ -25,6 +33,8 @@ import msgpack
 from ..packet import SCHEMA_VERSION, Packet, PacketError, from_wire, to_wire
 
 ENVELOPE_VERSION = 2  # 2: packets of schema 2 (flat entries)
+BUNDLE = 16  # envelopes a bundle holds at most
+_BUNDLE_TAG = "bundle"
 
 
 class EnvelopeError(PacketError):
@@ -48,6 +58,27 @@ def encode(run: str, src: int, step: int, items: list[tuple[int, Packet]],
     thread-safe, and making one per envelope costs as much as the packing)."""
     obj = [ENVELOPE_VERSION, run, src, step, [[dst, to_wire(p)] for dst, p in items]]
     return msgpack.packb(obj, use_bin_type=True) if packer is None else packer.pack(obj)
+
+
+def bundle(envelopes: list[bytes], packer: msgpack.Packer) -> bytes:
+    """One message for ``envelopes`` (1 to BUNDLE encoded envelopes): the envelope itself if it is one."""
+    return envelopes[0] if len(envelopes) == 1 else packer.pack([_BUNDLE_TAG, envelopes])
+
+
+def unbundle(data: bytes) -> list[bytes]:
+    """The envelopes a message carries. What is not a bundle is one envelope (``decode`` then says what is
+    wrong with it, if anything): a bundle is an array of 2, an envelope one of 5 (msgpack 0x92, 0x95)."""
+    if data[:1] != b"\x92":
+        return [data]
+    try:
+        tag, envelopes = msgpack.unpackb(data, raw=False, use_list=False)
+    except Exception:
+        return [data]
+    if tag != _BUNDLE_TAG or type(envelopes) is not tuple or not all(type(e) is bytes for e in envelopes):
+        return [data]
+    if not 1 < len(envelopes) <= BUNDLE:
+        raise EnvelopeError("format", f"a bundle holds 2 to {BUNDLE} envelopes, got {len(envelopes)}")
+    return list(envelopes)
 
 
 def _bad_int(x, what: str) -> EnvelopeError:

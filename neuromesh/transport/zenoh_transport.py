@@ -10,6 +10,11 @@ receiver needs every packet of step t anyway before it may start t + 1.
 Tokens to the input source (a gateway on a worker of its own) go out only every ACK_EVERY steps and
 at the link's last step: the source needs nothing from the mesh but flow control, and leads it by
 ``Plan.lead`` steps (> ACK_EVERY), so each such envelope stands for the steps since the one before.
+The other way, the source's worker holds its envelopes and sends them in bundles of up to
+envelope.BUNDLE while it is more than BUNDLE_AHEAD steps ahead of a receiver's last token: that
+receiver has enough to step on meanwhile, so a bundle adds no wait, and the source's zenoh messages
+no longer cost one per step and receiver. Closer (a paced gateway that the mesh keeps up with), each
+envelope goes at once.
 
 Receiving (the event-loop thread). Envelopes queue in a zenoh FIFO channel; the worker's loop
 (``pump.PumpLoop``) takes them whenever it would otherwise sleep, blocking on the channel itself
@@ -55,13 +60,14 @@ from ..packet import Packet, PacketError
 from ..runtime.inbox import WINDOW, Inbox
 from ..runtime.plan import Plan
 from . import keys
-from .envelope import EnvelopeError, decode, encode
+from .envelope import BUNDLE, EnvelopeError, bundle, decode, encode, unbundle
 
 log = logging.getLogger(__name__)
 
 HISTORY = 512  # steps for which accepted envelopes are remembered, to tell replays from forgeries
 FIFO = 4096  # envelopes the channel holds before zenoh's receiving task waits (no peer is > window steps ahead)
 ACK_EVERY = 16  # steps between the envelopes of tokens to a leading source (each stands for those since the last)
+BUNDLE_AHEAD = 64  # steps a leading source must be ahead of a receiver's last token to hold its envelopes
 DRAIN = 256  # samples handled before the loop gets to run its actors again
 WAKE = "wake"  # the key chunk of the session-local samples that interrupt a blocked wait (pump.py)
 
@@ -166,6 +172,11 @@ class ZenohTransport:
                     if lead and all(b == plan.source for _, b in p)}  # fmt: skip
 
         self._acks_out, self._acks_in = acks(out), acks(inc)
+        # links that carry only the leading source's packets -> their last step; their envelopes are bundled
+        assert lead == 0 or BUNDLE + BUNDLE_AHEAD < lead, (lead, BUNDLE, BUNDLE_AHEAD)
+        self._bundle_to = {w: max(span[a][1] for a, _ in p) for w, p in out.items()
+                           if lead and all(a == plan.source for a, _ in p)}  # fmt: skip
+        self._held: dict[int, list[bytes]] = {w: [] for w in self._bundle_to}
         self.last_step = steps  # cores' last step
         # send side (loop thread)
         self._out: dict[tuple[int, int], list] = {}
@@ -191,7 +202,7 @@ class ZenohTransport:
         self._src_of_key: dict[str, int] = {}
         self.rejected: Counter = Counter()
         self.rejected_by_sender: Counter = Counter()
-        self.envelopes_sent = self.bytes_sent = self.envelopes_received = self.bytes_received = 0
+        self.envelopes_sent = self.messages_sent = self.bytes_sent = self.envelopes_received = self.bytes_received = 0
         self._wake_key = keys.spikes(run, me, WAKE)
         self._wake = session.declare_publisher(self._wake_key, allowed_destination=zenoh.Locality.SESSION_LOCAL)
         self._sub = session.declare_subscriber(keys.spikes(run, me, "*"), zenoh.handlers.FifoChannel(FIFO))
@@ -217,8 +228,17 @@ class ZenohTransport:
             if last is not None and packet.step % ACK_EVERY and packet.step != last:
                 return  # tokens to a leading source: the next envelope on the grid stands for these too
             data = encode(self.run, self.me, packet.step, buf, self._packer)
-            self._pubs[w].put(data)
             self.envelopes_sent += 1
+            held = self._held.get(w)
+            if held is not None:
+                held.append(data)
+                s = packet.step
+                if len(held) < BUNDLE and s != self._bundle_to[w] and s - self._last_from.get(w, -1) > BUNDLE_AHEAD:
+                    return
+                data = bundle(held, self._packer)
+                held.clear()
+            self._pubs[w].put(data)
+            self.messages_sent += 1
             self.bytes_sent += len(data)
 
     # ------------------------------------------------------------------ receiving (loop thread, pump.Source)
@@ -253,14 +273,22 @@ class ZenohTransport:
         if self._closed or key == self._wake_key:
             return
         try:
-            self._accept(key, sample.payload.to_bytes())
+            envelopes = unbundle(sample.payload.to_bytes())
         except EnvelopeError as e:
             self._reject(keys.last_chunk(key), e)
-        except MeshAbort as e:
-            self._abort(e)
-        except Exception as e:  # a bug: stop the run cleanly rather than take the event loop down with it
-            log.exception("worker %d: failed to handle an envelope on %s", self.me, key)
-            self._abort(MeshAbort(f"worker {self.me}: failed to handle an envelope on {key}: {e!r}"))
+            return
+        for data in envelopes:  # each checked as if it had come alone
+            try:
+                self._accept(key, data)
+            except EnvelopeError as e:
+                self._reject(keys.last_chunk(key), e)
+            except MeshAbort as e:
+                self._abort(e)
+                return
+            except Exception as e:  # a bug: stop the run cleanly rather than take the event loop down with it
+                log.exception("worker %d: failed to handle an envelope on %s", self.me, key)
+                self._abort(MeshAbort(f"worker {self.me}: failed to handle an envelope on {key}: {e!r}"))
+                return
 
     def _accept(self, key: str, data: bytes) -> None:
         x = self._src_of_key.get(key)
@@ -393,6 +421,7 @@ class ZenohTransport:
     def stats(self) -> dict:
         return {
             "envelopes_sent": self.envelopes_sent,
+            "messages_sent": self.messages_sent,  # fewer than envelopes where bundled
             "bytes_sent": self.bytes_sent,
             "envelopes_received": self.envelopes_received,
             "bytes_received": self.bytes_received,
