@@ -53,6 +53,32 @@ def seed4_source(mapping):
     return ScheduleSource(mapping, net.n_gids, sched.gids_by_step(net, steps + 1))
 
 
+PACED_STEPS = 400
+
+
+def paced_b1_source(mapping):
+    """B1's input schedule (``build("B1", PACED_STEPS)``), each step given no sooner than a millisecond
+    after the one before it, from the first: a source paced by the clock, as a live gateway is."""
+    import time
+
+    from neuromesh.bench.workloads import build
+    from neuromesh.runtime.source import ScheduleSource
+
+    class Paced(ScheduleSource):
+        paced = True
+        start: float | None = None
+
+        def spikes_for(self, t: int):
+            now = time.monotonic()
+            self.start = now if self.start is None else self.start
+            if (due := self.start + t * 1e-3) > now:
+                time.sleep(due - now)
+            return super().spikes_for(t)
+
+    net, sched, _ = build("B1", PACED_STEPS)
+    return Paced(mapping, net.n_gids, sched.gids_by_step(net, PACED_STEPS + 1))
+
+
 def slow_seed4_source(mapping):
     """seed4_source after ``NEUROMESH_TEST_BUILD_S`` seconds of sleep: a worker slow to build its actors,
     as the first one after an install is while it compiles the kernels."""

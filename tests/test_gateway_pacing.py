@@ -48,6 +48,7 @@ def _source(realtime=True, **kw):
 def test_a_block_waits_for_its_last_step_and_the_lag_is_counted(clock):
     src, free = _source(), _source(realtime=False)
     assert src.max_block == 10 and free.max_block is None
+    assert src.paced and not free.paced  # a paced source's envelopes are never held for bundles (zenoh_transport)
     t0 = clock.now
     got = [src.block(1, 10)]  # the first block starts the clock: step 10 is due now
     assert clock.slept == []

@@ -17,6 +17,7 @@ from neuromesh.runtime.local import run_local
 from neuromesh.runtime.plan import SOURCE_LEAD, make_plan
 from neuromesh.transport.envelope import BUNDLE
 from neuromesh.transport.zenoh_transport import BUNDLE_AHEAD
+from tests.meshutil import PACED_STEPS
 from tests.netgen import random_network
 
 L = 8  # a small lead, so the hand trace below stays readable
@@ -136,3 +137,18 @@ def test_a_source_far_ahead_sends_its_envelopes_in_bundles():
     saved = (SOURCE_LEAD + 2 - BUNDLE_AHEAD) // BUNDLE * (BUNDLE - 1)
     assert gw["messages_sent"] <= steps - saved, (gw["messages_sent"], saved)
     assert r.workers[0]["envelopes_received"] >= steps and not r.workers[0]["rejected"]
+
+
+def test_a_source_paced_by_the_clock_sends_every_envelope_at_once():
+    """Its tokens held 0.2 s on the way back, a source paced at a step a millisecond always sees its last
+    token 200 steps old, far more than BUNDLE_AHEAD, though its receivers wait for it: it must not hold
+    its envelopes for bundles (that would delay them up to BUNDLE ms)."""
+    net, sched, _ = build("B1", PACED_STEPS)
+    r = run_behind_link(net, sched, PACED_STEPS, 1, CoreLimits(max_cx=1024), "worker", 0.0, back_s=0.2,
+                        source="tests.meshutil:paced_b1_source")  # fmt: skip
+    assert r.ok and r.steps == PACED_STEPS
+    assert r.wall_s >= PACED_STEPS * 1e-3  # paced
+    gw = r.workers[1]
+    assert gw["messages_sent"] == gw["envelopes_sent"] == PACED_STEPS
+    local = run_local(net, PACED_STEPS, schedule=sched, limits=CoreLimits(max_cx=1024))
+    np.testing.assert_array_equal(r.counters, local.counters)

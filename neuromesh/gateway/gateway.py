@@ -326,7 +326,7 @@ class GatewaySource(Source):
         super().__init__(mapping, n_gids)
         if not (block_s > 0 and np.isfinite(block_s)):
             raise ValueError(f"GatewaySource.block_s must be a positive number of seconds, got {block_s}")
-        self.gateway, self.realtime = gateway, realtime
+        self.gateway, self.realtime, self.paced = gateway, realtime, realtime
         if realtime:
             self.max_block = max(1, int(round(block_s / gateway.config.dt)))
         self._start: float | None = None

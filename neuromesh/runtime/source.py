@@ -64,6 +64,8 @@ class Source:
         raise NotImplementedError
 
     max_block: int | None = None  # the most steps it gives at once (None: any; a source paced by the clock: few)
+    # it waits for the clock, so its receivers wait for it: its envelopes go at once, never held for a bundle
+    paced: bool = False
     last: int | None = None  # the last step spikes_for is asked for (build_actors sets it): where encoding ahead stops
     # stepped by an actor of its own (not fused): the last step its receivers are known to have completed
     # (build_actors sets it). The source leads them, so how late it encodes says little of how late they step.

@@ -251,6 +251,8 @@ class Worker:
                              tap=tap, threads=o.threads)  # fmt: skip
         self.actors = built.actors
         tr.inboxes = {a.id: a.inbox for a in built.actors}
+        if any(getattr(a.unit, "paced", False) for a in built.actors):
+            tr.send_at_once()
         _warm_up([a.unit for a in built.actors])
 
         members.join(me)

@@ -13,8 +13,9 @@ at the link's last step: the source needs nothing from the mesh but flow control
 The other way, the source's worker holds its envelopes and sends them in bundles of up to
 envelope.BUNDLE while it is more than BUNDLE_AHEAD steps ahead of a receiver's last token: that
 receiver has enough to step on meanwhile, so a bundle adds no wait, and the source's zenoh messages
-no longer cost one per step and receiver. Closer (a paced gateway that the mesh keeps up with), each
-envelope goes at once.
+no longer cost one per step and receiver. Closer, each envelope goes at once, and always from a source
+paced by the clock (``send_at_once``): its receivers wait for it, and over a slow link its tokens
+would make it look far ahead when it is not.
 
 Receiving (the event-loop thread). Envelopes queue in a zenoh FIFO channel; the worker's loop
 (``pump.PumpLoop``) takes them whenever it would otherwise sleep, blocking on the channel itself
@@ -240,6 +241,10 @@ class ZenohTransport:
             self._pubs[w].put(data)
             self.messages_sent += 1
             self.bytes_sent += len(data)
+
+    def send_at_once(self) -> None:
+        """Never hold an envelope for a bundle (the worker's source is paced by the clock)."""
+        self._held = {}
 
     # ------------------------------------------------------------------ receiving (loop thread, pump.Source)
     def _first_due(self, step: int) -> int:
