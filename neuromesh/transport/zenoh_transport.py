@@ -26,7 +26,8 @@ Checks, in order (docs/wire.md has the table):
 
   rejected, counted, logged once per sender, the run goes on (a legitimate envelope still arrives):
     ``sender``     key or payload names a worker that does not send here
-    ``garbage``    not msgpack;  ``format``: not an envelope;  ``version``: unknown schema version
+    ``garbage``    not msgpack;  ``format``: not an envelope, or a bundle of < 2 or > BUNDLE;  ``version``:
+                   unknown schema version (each envelope of a bundle is checked as if it came alone)
     ``run``        the payload's run id is not this run's
     ``step``       the step is outside the window [next, next + 2] (+ the source's lead on links to or
                    from its worker; or nothing is due from the sender at that step, or it is a token
@@ -163,20 +164,18 @@ class ZenohTransport:
         lead = 0 if plan.source is None else plan.lead(plan.source)
         src_w = None if plan.source is None else self.worker_of[plan.source]
         self._window = {x: WINDOW + (lead if src_w in (x, me) else 0) for x in inc}  # steps past next, per sender
-        # the source's lead must exceed the acks' spacing (or it would wait for an ack not yet due) and fit
-        # in the replay history
-        assert lead == 0 or ACK_EVERY < lead < HISTORY - WINDOW, (lead, ACK_EVERY, HISTORY)
+        # the source's lead must exceed the acks' spacing (or it would wait for an ack not yet due) and its
+        # bundles' reach, and fit in the replay history
+        assert lead == 0 or max(ACK_EVERY, BUNDLE + BUNDLE_AHEAD) < lead < HISTORY - WINDOW, (lead, HISTORY)
 
-        def acks(links: dict[int, list]) -> dict[int, int]:
-            """Links that carry only tokens to a leading source -> the last step they carry."""
+        def of_source(links: dict[int, list], side: int) -> dict[int, int]:
+            """Links on which the leading source is the sender (``side`` 0) or the receiver (1) of every pair
+            -> the last step they carry."""
             return {w: max(span[a][1] for a, _ in p) for w, p in links.items()
-                    if lead and all(b == plan.source for _, b in p)}  # fmt: skip
+                    if lead and all(pair[side] == plan.source for pair in p)}  # fmt: skip
 
-        self._acks_out, self._acks_in = acks(out), acks(inc)
-        # links that carry only the leading source's packets -> their last step; their envelopes are bundled
-        assert lead == 0 or BUNDLE + BUNDLE_AHEAD < lead, (lead, BUNDLE, BUNDLE_AHEAD)
-        self._bundle_to = {w: max(span[a][1] for a, _ in p) for w, p in out.items()
-                           if lead and all(a == plan.source for a, _ in p)}  # fmt: skip
+        self._acks_out, self._acks_in = of_source(out, 1), of_source(inc, 1)  # tokens to the source
+        self._bundle_to = of_source(out, 0)  # the source's packets, bundled
         self._held: dict[int, list[bytes]] = {w: [] for w in self._bundle_to}
         self.last_step = steps  # cores' last step
         # send side (loop thread)
