@@ -67,6 +67,9 @@ def test_the_gateway_bench_runs_the_source_across_the_link_with_the_spikes_of_on
     ref = run_local(net, steps, schedule=sched, limits=CoreLimits(max_cx=1024))
     for e in entries:
         assert e["processes"] == 2 and e["steps"] == steps
+        # the source's envelopes (one a step to the one worker) and the worker's tokens (every 16th step)
+        assert e["envelopes_per_step"] == round((steps + steps // 16 + 1) / steps, 2)
+        assert 0 < e["messages_per_step"] <= e["envelopes_per_step"]
         assert (e["spikes"], e["syn_events"]) == (int(ref.counters[:, 0].sum()), int(ref.counters[:, 1].sum()))
     assert "4 ms one way" in capsys.readouterr().err
 

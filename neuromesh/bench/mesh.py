@@ -45,19 +45,19 @@ def bench_processes(name: str, steps: int | None = None, workers: int = 2, batch
         floor.append(run_processes(net, steps, barrier_only=True, **kw))
         real.append(run_processes(net, steps, **kw))
     r, f = _best(real), _best(floor)
-    sent = sum(w["envelopes_sent"] for w in r.workers)
-    return entry(name, "processes", r, steps, batching, workers, workers) | {
-        "barrier_floor_steps_per_s": round(f.steps_per_s, 1),
-        "floor_ratio": round(r.steps_per_s / f.steps_per_s, 3) if f.steps_per_s else None,
-        "cpu_ms_per_step": round(1e3 * r.cpu_s / steps, 4),
-        "barrier_floor_cpu_ms_per_step": round(1e3 * f.cpu_s / steps, 4),
-        "envelopes_per_step": round(sent / steps, 2),
-        "envelope_bytes_per_step": round(sum(w["bytes_sent"] for w in r.workers) / steps, 1),
-        "repeats": {
-            "steps_per_s": [round(x.steps_per_s, 1) for x in real],
-            "barrier_floor_steps_per_s": [round(x.steps_per_s, 1) for x in floor],
-        },
-    }
+    return (
+        entry(name, "processes", r, steps, batching, workers, workers)
+        | _traffic(r, steps)
+        | {
+            "barrier_floor_steps_per_s": round(f.steps_per_s, 1),
+            "floor_ratio": round(r.steps_per_s / f.steps_per_s, 3) if f.steps_per_s else None,
+            "barrier_floor_cpu_ms_per_step": round(1e3 * f.cpu_s / steps, 4),
+            "repeats": {
+                "steps_per_s": [round(x.steps_per_s, 1) for x in real],
+                "barrier_floor_steps_per_s": [round(x.steps_per_s, 1) for x in floor],
+            },
+        }
+    )
 
 
 def bench_gateway_link(
@@ -78,14 +78,24 @@ def bench_gateway_link(
         runs = [run_behind_link(net, sched, steps, workers, _limits(name, max_cx), batching, d / 1e3)
                 for _ in range(repeats)]  # fmt: skip
         r = _best(runs)
-        out.append(entry(name, "processes", r, steps, batching, workers, workers + 1) | {
+        out.append(entry(name, "processes", r, steps, batching, workers, workers + 1) | _traffic(r, steps) | {
             "gateway_delay_ms": d,
             "source_lead_steps": SOURCE_LEAD,
             "lead_bound_steps_per_s": round(SOURCE_LEAD / (2e-3 * d), 1) if d else None,
-            "cpu_ms_per_step": round(1e3 * r.cpu_s / steps, 4),
             "repeats": {"steps_per_s": [round(x.steps_per_s, 1) for x in runs]},
         })  # fmt: skip
     return out
+
+
+def _traffic(r: MeshResult, steps: int) -> dict:
+    """What a step cost the mesh: CPU, envelopes, zenoh messages (fewer where the gateway bundles), bytes."""
+    total = lambda key: sum(w.get(key, 0) for w in r.workers)  # noqa: E731
+    return {
+        "cpu_ms_per_step": round(1e3 * r.cpu_s / steps, 4),
+        "envelopes_per_step": round(total("envelopes_sent") / steps, 2),
+        "messages_per_step": round(total("messages_sent") / steps, 2),
+        "envelope_bytes_per_step": round(total("bytes_sent") / steps, 1),
+    }
 
 
 def run_behind_link(net, sched, steps: int, workers: int, limits: CoreLimits, batching: str, delay_s: float,

@@ -17,7 +17,8 @@ Output: {"workloads": [{"name", "workers", "cores", "steps", "steps_per_s", "syn
 are measured, never asserted: compare ratios from one run, the machine is noisy. With --workers the
 workloads run on that many worker processes over zenoh (neuromesh/bench/mesh.py); each entry adds
 "barrier_floor_steps_per_s" (the same mesh with empty packets only, measured in the same run),
-"floor_ratio", "cpu_ms_per_step" and "envelopes_per_step". In one process, "numpy_ref" is the plain numpy
+"floor_ratio", "cpu_ms_per_step", "envelopes_per_step" and "messages_per_step" (zenoh messages: fewer
+where the gateway's worker bundles its envelopes). In one process, "numpy_ref" is the plain numpy
 loop of peers.md (neuromesh/bench/numpy_ref.py) on the same workload, run right after the engine: the
 targets are quoted against it, and the VM's speed drifts too much for a figure from another hour.
 Its spikes and synaptic events equal the engine's (same network, same input); --no-baseline skips it.
