@@ -326,12 +326,16 @@ class GatewaySource(Source):
         super().__init__(mapping, n_gids)
         if not (block_s > 0 and np.isfinite(block_s)):
             raise ValueError(f"GatewaySource.block_s must be a positive number of seconds, got {block_s}")
-        self.gateway, self.realtime, self.paced = gateway, realtime, realtime
+        self.gateway, self.realtime = gateway, realtime
         if realtime:
             self.max_block = max(1, int(round(block_s / gateway.config.dt)))
         self._start: float | None = None
         # the block spikes_for serves from: ptr, gids, its first step
         self._held = (np.zeros(1, np.int64), np.zeros(0, np.int64), 0)
+
+    @property
+    def paced(self) -> bool:  # Source.paced: its envelopes are never held for bundles
+        return self.realtime
 
     def _pace(self, t: int) -> None:
         """Wait until step t is due, and count how late it is encoded."""
