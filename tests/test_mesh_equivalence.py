@@ -5,7 +5,10 @@ import pytest
 
 import neuromesh.trace
 from neuromesh.flat import flatten
+from neuromesh.inputs import SpikeSchedule
 from neuromesh.mapping import CoreLimits, map_network
+from neuromesh.model.compartment import Compartment
+from neuromesh.network import Network
 from neuromesh.runtime.launcher import run_processes
 from neuromesh.runtime.local import run_local
 from neuromesh.transport.zenoh_transport import ACK_EVERY
@@ -88,6 +91,33 @@ def test_input_source_in_a_process_of_its_own(tmp_path):
     assert gw["envelopes_sent"] == steps * len(fed)  # the source's steps 0 .. steps - 1
     assert gw["envelopes_received"] == len(fed) * (steps // ACK_EVERY + 1)  # cores' steps 1 .. steps
     assert not gw["rejected"]
+
+
+def test_cores_beside_the_source_do_not_wait_for_tokens_that_go_to_the_source_every_few_steps():
+    """Three one-core groups, b on the source's worker 0, a on 1, c on 2: in -> a and b, b -> a -> c -> b.
+    a's token back to b is bounded by a -> c -> b (plan.bounded_tokens), so worker 1 sends worker 0 nothing
+    but its tokens to the source. Those go every step here: spaced ACK_EVERY apart, as they are to a source
+    alone on its worker, they held worker 0's steps until worker 1's step 16, which needs b's step 15:
+    before the fix the run stalled at step 3, every worker waiting."""
+    net = Network(name="beside", seed=3)
+    net.input("in", 3)
+    for g in "bac":
+        net.group(g, 3, Compartment(vth=30, du=1024, dv=512))
+    for src, dst in (("in", "a"), ("in", "b"), ("b", "a"), ("a", "c"), ("c", "b")):
+        net.connect(src, dst, w=40, kind="one_to_one")
+    probe_everything(net)
+    steps = 3 * ACK_EVERY + 5
+    sched = SpikeSchedule()
+    sched.add(net, "in", np.arange(1, steps, 3), np.arange(1, steps, 3) % 3)
+    limits = CoreLimits(max_cx=3)
+    m = map_network(flatten(net), limits)
+    assert [g for (g,) in m.core_groups[: m.n_cores]] == ["b", "a", "c"]
+    r = run_processes(net, steps, workers=3, schedule=sched, limits=limits, placement=np.array([0, 1, 2]))
+    assert r.ok and r.steps == steps
+    assert_matches_reference(net, sched, steps, r)
+    assert r.plan.receivers(1) == [2, r.plan.source]  # a sends spikes to c, and only tokens to worker 0
+    assert r.workers[1]["envelopes_sent"] == 2 * steps  # to workers 2 and 0, every step
+    assert all(not w["rejected"] for w in r.workers)
 
 
 def test_a_worker_sends_no_tokens_where_another_path_bounds_its_receiver():

@@ -174,7 +174,11 @@ class ZenohTransport:
             return {w: max(span[a][1] for a, _ in p) for w, p in links.items()
                     if lead and all(pair[side] == plan.source for pair in p)}  # fmt: skip
 
-        self._acks_out, self._acks_in = of_source(out, 1), of_source(inc, 1)  # tokens to the source
+        # tokens to the source are spaced only where it is alone on its worker: a step is filed here only once
+        # every sender has delivered it, so cores beside the source would wait up to ACK_EVERY steps for
+        # tokens they do not need, and the sender of those tokens for the cores
+        alone = plan.source is not None and plan.actors_of_worker(src_w) == [plan.source]
+        self._acks_out, self._acks_in = (of_source(out, 1), of_source(inc, 1)) if alone else ({}, {})
         self._bundle_to = of_source(out, 0)  # the source's packets, bundled
         self._held: dict[int, list[bytes]] = {w: [] for w in self._bundle_to}
         self.last_step = steps  # cores' last step
