@@ -58,6 +58,7 @@ class GroupSpan:
     n: int
     cx_per_neuron: int
     is_input: bool
+    new_core: bool = False
 
 
 @dataclass
@@ -151,7 +152,7 @@ def flatten(net: Network) -> Flat:
     return Flat(
         n=n,
         seed=net.seed,
-        groups=[GroupSpan(g.name, g.base, g.n, g.cx_per_neuron, g.is_input) for g in net.groups.values()],
+        groups=[GroupSpan(g.name, g.base, g.n, g.cx_per_neuron, g.is_input, g.new_core) for g in net.groups.values()],
         params=params,
         is_input=is_input,
         level=level,

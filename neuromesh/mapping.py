@@ -192,6 +192,8 @@ def _place(flat: Flat, limits: CoreLimits, caps: dict[str, int]) -> Mapping:
         key = (flat.core_key[base], frozenset(epoch_of_root.get(r) for r in roots.tolist()))
         i = 0
         hint = n  # chunk size to try first: grows after a success, so a binding limit costs few checks
+        if gs.new_core and cores and cores[-1]:
+            open_core(key)
         while i < n:
             if not cores or core_key[-1] != key:
                 open_core(key)

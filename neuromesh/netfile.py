@@ -1,9 +1,10 @@
 """One file per network (msgpack), so the same network can be shipped to other processes and hosts.
 
-Format ``neuromesh-network`` version 1 (docs/netfile.md): a msgpack map
+Format ``neuromesh-network`` version 1 (specified here): a msgpack map
 
     {"format": "neuromesh-network", "version": 1, "name": str, "seed": int,
-     "groups":      [{"name", "n", "neuron": {"compartments": {name: {param: value}}, "joins": {...}} | None}],
+     "groups":      [{"name", "n", "neuron": {"compartments": {name: {param: value}}, "joins": {...}} | None,
+                      "new_core": true (only where set)}],
      "connections": [{"name", "src", "dst", "dst_cx", "pre", "post", "w", "delay", "sign_mode",
                       "num_weight_bits", "weight_exp", "learning": {...} | None}],
      "probes":      [{"target", "var", "compartment", "ids", "every"}]}
@@ -56,7 +57,7 @@ def to_bytes(net: Network) -> bytes:
         "name": net.name,
         "seed": net.seed,
         "groups": [{"name": g.name, "n": g.n, "neuron": None if g.is_input else g.neuron.to_dict()}
-                   for g in net.groups.values()],
+                   | ({"new_core": True} if g.new_core else {}) for g in net.groups.values()],
         "connections": [
             {"name": c.name, "src": c.src, "dst": c.dst, "dst_cx": c.dst_cx, "pre": _arr(c.pre), "post": _arr(c.post),
              "w": _arr(c.w), "delay": _arr(c.delay), "sign_mode": c.sign_mode, "num_weight_bits": c.num_weight_bits,
@@ -84,7 +85,7 @@ def from_bytes(data: bytes, where: str = "network file") -> Network:
             if g["neuron"] is None:
                 net.input(g["name"], g["n"])
             else:
-                net.group(g["name"], g["n"], Neuron.from_dict(g["neuron"]))
+                net.group(g["name"], g["n"], Neuron.from_dict(g["neuron"]), new_core=g.get("new_core", False))
         for c in doc["connections"]:
             cw = f"{where}, connection {c['name']!r}"
             net.connect(

@@ -121,6 +121,7 @@ class Group:
     n: int
     neuron: Neuron | None  # None: an input group (virtual neurons whose spikes are injected)
     base: int = 0  # first gid
+    new_core: bool = False  # the mapper starts the group on a core of its own (Network.group)
 
     @property
     def is_input(self) -> bool:
@@ -215,9 +216,16 @@ class Network:
         self.seed = int(s)
 
     # ------------------------------------------------------------------ building
-    def group(self, name: str, n: int, neuron: Neuron | Compartment) -> str:
-        """Add n neurons built from one prototype (a Compartment is a one-compartment neuron)."""
+    def group(self, name: str, n: int, neuron: Neuron | Compartment, *, new_core: bool = False) -> str:
+        """Add n neurons built from one prototype (a Compartment is a one-compartment neuron).
+
+        ``new_core``: the mapper starts this group on a core of its own instead of filling the previous
+        group's last core. Then the group's cores line up with another group's: SLAM's inverse-likelihood
+        group (IOL) starts a core, so that IOL neuron k lies on the core that matches the likelihood core of
+        neuron k, and a placement can keep each pair on one worker (docs/deploy.md)."""
         self._new_group_name(name)
+        if not isinstance(new_core, bool):
+            raise ValueError(f"group {name!r}: new_core must be True or False, got {new_core!r}")
         if isinstance(neuron, Compartment):
             neuron = Neuron.point(neuron)
         if not isinstance(neuron, Neuron):
@@ -226,7 +234,7 @@ class Network:
         for cname in neuron.compartments:
             _check_name(f"group {name!r} compartment", cname)
         neuron.validate(f"group {name!r}")
-        return self._add_group(Group(name, n, neuron))
+        return self._add_group(Group(name, n, neuron, new_core=new_core))
 
     def input(self, name: str, n: int) -> str:
         """Add n virtual input neurons whose spikes arrive from outside (the sensor gateway, a schedule)."""

@@ -3,6 +3,9 @@ import pytest
 
 from neuromesh import netfile
 from neuromesh.flat import flatten
+from neuromesh.mapping import CoreLimits, map_network
+from neuromesh.model.compartment import Compartment
+from neuromesh.network import Network
 from neuromesh.refsim import simulate
 from tests.netgen import probe_everything, random_network
 
@@ -78,3 +81,31 @@ def test_bad_files_say_what_is_wrong(tmp_path):
     p.write_bytes(msgpack.packb(doc))
     with pytest.raises(netfile.NetFileError, match="missing or mistyped field"):
         netfile.load(p)
+
+
+def test_a_group_that_starts_a_core_keeps_it_through_the_file(tmp_path):
+    """new_core: the mapper opens a core for the group, in the launcher's network and in the file's."""
+    net = Network(name="fresh", seed=0)
+    for g, fresh in (("a", False), ("b", False), ("c", True), ("d", False)):
+        net.group(g, 3, Compartment(vth=10), new_core=fresh)
+    net.connect("a", "c", w=20, kind="one_to_one")
+    limits = CoreLimits(max_cx=8)
+    cores = lambda n: map_network(flatten(n), limits).core_groups  # noqa: E731
+    assert cores(net) == [["a", "b"], ["c", "d"]]
+    packed = Network(name="packed", seed=0)
+    for g in "abcd":
+        packed.group(g, 3, Compartment(vth=10))
+    assert cores(packed) == [["a", "b", "c"], ["c", "d"]]  # c split across two cores
+    netfile.save(net, tmp_path / "n.nmnet")
+    back = netfile.load(tmp_path / "n.nmnet")
+    assert [g.new_core for g in back.groups.values()] == [False, False, True, False]
+    assert cores(back) == cores(net)
+    with pytest.raises(ValueError, match="group 'e': new_core must be True or False, got 1"):
+        net.group("e", 3, Compartment(vth=10), new_core=1)
+    import msgpack
+
+    doc = msgpack.unpackb(netfile.to_bytes(net))
+    doc["groups"][0]["new_core"] = "yes"
+    (tmp_path / "bad").write_bytes(msgpack.packb(doc))
+    with pytest.raises(netfile.NetFileError, match="group 'a': new_core must be True or False, got 'yes'"):
+        netfile.load(tmp_path / "bad")
