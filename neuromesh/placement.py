@@ -6,18 +6,21 @@ synapses (a synapse is where a synaptic event is paid, so stored synapses stand 
 are not known before the run). Contiguous runs keep the mapper's locality: it fills cores group by
 group, so neighbouring cores mostly talk to each other.
 
-Then it puts fewer *pairs* of workers in contact. Two workers whose cores exchange spikes exchange an
-envelope each way every step, empty or not (it is the barrier token), and on a small machine an envelope
-costs more CPU than a SLAM-sized network's arithmetic for the step (docs/deploy.md). Every worker that
-holds a core fed by input is in contact with the input source's worker anyway, so the cores that talk to
-many others (SLAM's head-direction ring, map, likelihood dither and Bayesian cores) are best placed with
-the source. A greedy search moves single cores, and swaps pairs of cores, between workers: first to
-fewer pairs and fewer core-to-core links across workers, then to evener loads with no more pairs, never
-above ``SLACK`` over the mean load. Its result is kept only if it has fewer pairs than the runs; where
-every core talks to every other (B1) the runs stay. SLAM on 4 workers: 12 envelopes a step become 8 (7 once
-the plan leaves out the tokens another path bounds, plan.bounded_tokens).
+Then it cuts the envelopes a step between workers. All of a step's packets from one worker's actors to
+another's travel in one envelope, empty or not (it carries the barrier), and on a small machine an
+envelope costs more CPU than a SLAM-sized network's arithmetic for the step (docs/deploy.md). A worker
+sends one to each worker that waits for it (plan.waits: those it sends spikes to, and those that send
+it spikes unless another path bounds it). Every worker that holds a core fed by input is in contact with
+the input source's worker anyway, so the cores that talk to many others (SLAM's head-direction ring,
+map, likelihood dither and Bayesian cores) are best placed with the source. A greedy search moves single
+cores, and swaps pairs of cores, between workers: first to fewer pairs of workers in contact and fewer
+core-to-core links across workers, then to fewer envelopes and evener loads, never above ``SLACK`` over
+the mean load. Its result is kept only if it needs fewer envelopes than the runs; where every core talks
+to every other (B1) the runs stay. SLAM on 4 workers: the runs need 12 envelopes a step, the search's
+placement 6 (with its inverse-likelihood cores lined up with the likelihood cores: Network.group's
+``new_core``; 7 without).
 The search is deterministic, so the launcher and a reader of the resource report see the same placement.
-It runs on networks of up to ``PAIR_SEARCH_MAX_CORES`` cores (a round of swaps weighs cores² changes, ~1 s
+It runs on networks of up to ``PAIR_SEARCH_MAX_CORES`` cores (a round of swaps weighs cores² changes, ~2 s
 at 64); larger ones (B2: 2703 cores) keep the runs, or take a placement file.
 
 Placement file (JSON): ``{"workers": [[cores of worker 0], [cores of worker 1], ...]}``; every chip
@@ -32,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from .mapping import Mapping
+from .runtime.plan import token_free
 
 
 class PlacementError(ValueError):
@@ -56,12 +60,12 @@ def auto_placement(mapping: Mapping, n_workers: int, source_worker: int = 0) -> 
     if mapping.n_cores > PAIR_SEARCH_MAX_CORES:
         return runs
     graph, load = core_graph(mapping), core_load(mapping)
-    # moves alone and moves with swaps end in different local minima (SLAM: 4 workers 4 and 5 pairs, 6
-    # workers 11 and 8), so both run; the runs stay unless one has fewer pairs
-    found = [_fewer_pairs(runs, graph, load, n_workers, source_worker, swaps) for swaps in (False, True)]
+    # moves alone and moves with swaps end in different local minima, so both run; the runs stay unless
+    # one needs fewer envelopes
+    found = [_fewer_envelopes(runs, graph, load, n_workers, source_worker, swaps) for swaps in (False, True)]
 
     def key(w: np.ndarray) -> tuple[int, float]:
-        return worker_pairs(w, graph, source_worker), float(np.square(np.bincount(w, load)).sum())
+        return envelopes(w, graph, n_workers, source_worker), float(np.square(np.bincount(w, load)).sum())
 
     best = min(found, key=key)
     return best if key(best)[0] < key(runs)[0] else runs
@@ -91,93 +95,113 @@ def _balanced_runs(mapping: Mapping, n_workers: int) -> np.ndarray:
 
 
 def core_graph(mapping: Mapping) -> np.ndarray:
-    """(n_cores + 1)² matrix of 0/1: 1 where spikes flow between two cores, in either direction. The last
+    """(n_cores + 1)² matrix of 0/1: 1 where spikes flow from one core (row) to another (column). The last
     node is the input source (all input ports: one actor)."""
     n = mapping.n_cores
     src = np.minimum(np.repeat(mapping.core_of, np.diff(mapping.out_ptr)), n)
     dst = np.minimum(mapping.out_core, n)
     g = np.zeros((n + 1, n + 1), np.int64)
     g[src, dst] = 1
-    g = g | g.T
     np.fill_diagonal(g, 0)
     return g
 
 
-def worker_pairs(worker_of_core: np.ndarray, graph: np.ndarray, source_worker: int = 0) -> int:
-    """How many pairs of workers exchange envelopes: those holding two cores (or a core and the source)
-    that spikes flow between."""
-    w = np.append(np.asarray(worker_of_core), source_worker)
-    a, b = np.nonzero(np.triu(graph, 1))
-    return len({(x, y) if x < y else (y, x) for x, y in zip(w[a].tolist(), w[b].tolist(), strict=True) if x != y})
+def envelopes(worker_of_core: np.ndarray, graph: np.ndarray, n_workers: int, source_worker: int = 0) -> int:
+    """Envelopes a step between workers: one for each pair of workers (from, to) where an actor of ``to``
+    waits for one of ``from`` (plan.waits: spikes, and the tokens back no other path bounds), but for the
+    tokens to a source alone on its worker (``_envelopes``). One actor per worker, and the source an actor
+    of its own on ``source_worker``, as ``make_plan(batching="worker")`` builds them."""
+    return _envelopes(_actor_links(np.append(worker_of_core, n_workers), graph, n_workers), n_workers, source_worker)
 
 
-def _fewer_pairs(runs: np.ndarray, graph: np.ndarray, load: np.ndarray, n_workers: int, source_worker: int,
-                 swaps: bool) -> np.ndarray:  # fmt: skip
-    """Greedy descent from ``runs``: to fewer pairs and links, then to evener loads (module docstring)."""
-    n, k = len(runs), max(n_workers, source_worker + 1)
-    w = np.append(runs, source_worker)  # the source is a node that never moves
+def _actor_links(actor: np.ndarray, graph: np.ndarray, n_workers: int) -> np.ndarray:
+    """(n_workers + 1)² core links from actor to actor; ``actor`` has one entry per core and the source."""
+    onehot = np.zeros((len(actor), n_workers + 1))  # float: BLAS (the counts stay exact)
+    onehot[np.arange(len(actor)), actor] = 1
+    return (onehot.T @ graph @ onehot).astype(np.int64)
+
+
+def _envelopes(links: np.ndarray, n_workers: int, source_worker: int) -> int:
+    """Pairs of workers (from, to) with an envelope every step: each carries all of a step's packets
+    between the two workers' actors. Tokens back to a source alone on its worker go only every few steps
+    (transport.zenoh_transport.ACK_EVERY), so a pair that carries nothing else is not counted."""
+    source = n_workers
+    spikes = links > 0
+    np.fill_diagonal(spikes, False)
+    tokens = (spikes & ~token_free(spikes, source)).T
+    if source_worker >= n_workers:  # a worker of its own: no cores
+        tokens[:, source] = False
+    return int(np.count_nonzero(_between_workers(spikes | tokens, n_workers, source_worker)))
+
+
+def _between_workers(links: np.ndarray, n_workers: int, source_worker: int) -> np.ndarray:
+    """Actor-to-actor counts summed to worker-to-worker, without the links within a worker."""
+    on = np.zeros((n_workers + 1, max(n_workers, source_worker) + 1), np.int64)  # actor -> its worker
+    on[np.arange(n_workers), np.arange(n_workers)] = 1
+    on[n_workers, source_worker] = 1
+    between = on.T @ links.astype(np.int64) @ on
+    np.fill_diagonal(between, 0)
+    return between
+
+
+def _fewer_envelopes(runs: np.ndarray, graph: np.ndarray, load: np.ndarray, n_workers: int, source_worker: int,
+                     swaps: bool) -> np.ndarray:  # fmt: skip
+    """Greedy descent from ``runs``: to fewer pairs of workers in contact and core links across them,
+    then to fewer envelopes and evener loads (module docstring)."""
+    n = len(runs)
+    w = np.append(runs, n_workers)  # the source: an actor of its own that never moves
     load = np.append(load, 0.0)
     cap = (1 + SLACK) * load.sum() / n_workers
-    links = np.zeros((n + 1, k), np.int64)  # links[c, x]: c's neighbours on worker x
-    np.add.at(links.T, w, graph)
-    between = np.zeros((k, k), np.int64)  # links between workers (each counted in both directions)
-    np.add.at(between, w, links)
-    worker_load = np.bincount(w, load, minlength=k)
-    upper = np.triu_indices(k, 1)
+    touch = graph | graph.T
+    graph = graph.astype(np.float64)  # for _actor_links's products
 
-    def pairs(e: np.ndarray) -> int:
-        return int((e[upper] > 0).sum())
-
-    def after(cores: tuple, to: tuple) -> tuple[np.ndarray, np.ndarray]:
-        """``between`` and the loads once ``cores`` have moved to ``to``, one after the other."""
-        e, wl = between.copy(), worker_load.copy()
-        for i, (c, b) in enumerate(zip(cores, to, strict=True)):
-            a, v = w[c], links[c].copy()
-            for c2, b2 in zip(cores[:i], to[:i], strict=True):  # a swap's second core sees the first moved
-                v[w[c2]] -= graph[c, c2]
-                v[b2] += graph[c, c2]
-            e[a] -= v
-            e[:, a] -= v
-            e[b] += v
-            e[:, b] += v
-            wl[a] -= load[c]
-            wl[b] += load[c]
-        return e, wl
+    def cost(v: np.ndarray, parts: str) -> tuple:
+        """Of the placement ``v``, in the order ``parts`` names them: e(nvelopes), p(airs of workers in
+        contact), l(inks between cores across workers), s(um of the squared worker loads)."""
+        links = _actor_links(v, graph, n_workers)
+        between = _between_workers(links, n_workers, source_worker)
+        part = {
+            "e": lambda: _envelopes(links, n_workers, source_worker),
+            "p": lambda: int(np.count_nonzero(np.triu(between + between.T, 1))),
+            "l": lambda: int(between.sum()),
+            "s": lambda: round(float(np.square(np.bincount(v, load)).sum()), 12),
+        }
+        return tuple(part[k]() for k in parts)
 
     def changes():
         """Every allowed change: a core to another worker, or two cores of two workers swapped (only
-        where each has links to the other's worker: otherwise a swap cannot help)."""
-        sizes = np.bincount(w[:n], minlength=k)
+        where each touches the other's worker: otherwise a swap cannot help)."""
+        sizes, wl = np.bincount(w[:n], minlength=n_workers), np.bincount(w, load)
+        near = touch @ (w[:, None] == np.arange(n_workers))  # near[c, x]: c's neighbours on worker x
         for c in range(n):
             for b in range(n_workers):
-                if b != w[c] and sizes[w[c]] > 1 and worker_load[b] + load[c] <= cap:
-                    yield (c,), (b,)
+                if b != w[c] and sizes[w[c]] > 1 and wl[b] + load[c] <= cap:
+                    yield [c], [b]
         for c in range(n if swaps else 0):
             for d in range(c + 1, n):
                 a, b = w[c], w[d]
-                if a != b and links[c, b] and links[d, a] and max(
-                        worker_load[a] - load[c] + load[d], worker_load[b] - load[d] + load[c]) <= cap:  # fmt: skip
-                    yield (c, d), (b, a)
+                if a != b and near[c, b] and near[d, a] and max(
+                        wl[a] - load[c] + load[d], wl[b] - load[d] + load[c]) <= cap:  # fmt: skip
+                    yield [c, d], [b, a]
 
-    def descend(score) -> None:
-        """Apply the best change while one lowers ``score(between, loads)``; the first found wins a tie."""
-        nonlocal between, worker_load
+    def descend(parts: str) -> None:
+        """Apply the best change while one lowers ``cost(parts)``; the first found wins a tie."""
         while True:
-            best, choice = score(between, worker_load), None
-            for change in changes():
-                s = score(*after(*change))
+            best, choice = cost(w, parts), None
+            for cores, to in changes():
+                v = w.copy()
+                v[cores] = to
+                s = cost(v, parts)
                 if s < best:
-                    best, choice = s, change
+                    best, choice = s, (cores, to)
             if choice is None:
                 return
-            between, worker_load = after(*choice)
-            for c, b in zip(*choice, strict=True):
-                links[:, w[c]] -= graph[:, c]
-                links[:, b] += graph[:, c]
-                w[c] = b
+            w[choice[0]] = choice[1]
 
-    descend(lambda e, wl: (pairs(e), int(e[upper].sum())))  # fewer pairs, then fewer links across
-    descend(lambda e, wl: (pairs(e), round(float(np.square(wl[:n_workers]).sum()), 12)))  # then evener loads
+    # pairs lead: led by envelopes from the start, the descent ends in worse minima (SLAM on 4 workers 8
+    # envelopes a step, against 6), since one core's move seldom changes them
+    descend("pl")
+    descend("es")
     return w[:n].copy()
 
 

@@ -16,11 +16,14 @@ from neuromesh.placement import (
     PlacementError,
     _balanced_runs,
     auto_placement,
+    core_graph,
     core_load,
+    envelopes,
     load_placement,
     save_placement,
 )
 from neuromesh.report import format_report, resource_report
+from neuromesh.runtime.plan import make_plan
 from tests.netgen import random_network
 
 
@@ -89,6 +92,50 @@ def test_slam_on_workers_has_fewer_pairs_in_contact_within_the_load_slack(n):
     gw = auto_placement(m, n, source_worker=n)  # the gateway in a process of its own
     assert set(gw.tolist()) == set(range(n))
     assert len(pairs_in_contact(net, m, gw, source_worker=n)) <= len(pairs_in_contact(net, m, runs, source_worker=n))
+
+
+def envelopes_of_plan(m, worker_of_core: np.ndarray, n: int, source_worker: int) -> int:
+    """Worker pairs (from, to) with an envelope every step, read off make_plan's waits as the transport
+    groups them: all packets of a step between two workers in one envelope; tokens to a source alone on
+    its worker only every ACK_EVERY steps, so a link of nothing else is not counted."""
+    plan = make_plan(m, worker_of_core, "worker", source_worker)
+    w = plan.actor_worker
+    alone = plan.actors_of_worker(w[plan.source]) == [plan.source]
+    links: dict[tuple[int, int], set] = {}
+    for b in range(plan.n_actors):
+        for a in plan.neighbours[b]:
+            if w[a] != w[b]:
+                links.setdefault((w[a], w[b]), set()).add(b)
+    return sum(not (alone and to == {plan.source}) for to in links.values())
+
+
+@pytest.mark.parametrize("seed", [4, 7, 20, 31])
+def test_the_envelopes_the_search_counts_are_those_the_plan_makes(seed):
+    """On random networks and placements, with the source beside cores and on a worker of its own."""
+    net, _, _ = random_network(seed)
+    m = map_network(flatten(net), CoreLimits(max_cx=max(g.cx_per_neuron for g in net.groups.values())))
+    rng, g = np.random.default_rng(seed), core_graph(m)
+    for n in (2, 3, 4):
+        for _ in range(6):
+            w = rng.permutation(np.arange(m.n_cores) % n)
+            for sw in (0, n):
+                assert envelopes(w, g, n, sw) == envelopes_of_plan(m, w, n, sw), (n, w.tolist(), sw)
+        for sw in (0, n):  # the search never needs more than the runs it starts from
+            assert envelopes(auto_placement(m, n, sw), g, n, sw) <= envelopes(_balanced_runs(m, n), g, n, sw)
+
+
+def test_slam_on_4_workers_needs_6_envelopes_a_step():
+    """The inverse-likelihood group starts a core (new_core), so its cores hold the headings of the
+    likelihood cores, and the search can keep each heading's pair on one worker: 6 envelopes a step
+    (worker 0, with the source, and each other worker both ways), where the runs need all 12."""
+    net = build_slam_network()
+    m = map_network(flatten(net))
+    ol, iol = (m.core_of[net.groups[k].gids()] for k in ("ol", "iol"))
+    np.testing.assert_array_equal(iol - iol[0], ol - ol[0])  # lined up, core for core
+    w = auto_placement(m, 4)
+    assert envelopes_of_plan(m, w, 4, 0) == 6 and envelopes_of_plan(m, _balanced_runs(m, 4), 4, 0) == 12
+    load = np.bincount(w, core_load(m), minlength=4)
+    assert load.max() <= (1 + SLACK) * load.mean() + 1e-9
 
 
 def test_auto_placement_refuses_more_workers_than_cores(b1):

@@ -127,7 +127,7 @@ def test_a_lost_worker_ends_the_command_in_one_message_and_keeps_the_trace(tmp_p
 def test_more_workers_than_cores_is_refused_before_any_process_starts(tmp_path, capsys):
     assert main(["slam", "--workers", "30", "--duration", "1", "--quiet", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
-    assert "--workers 30: cannot place 30 workers on 24 cores" in err and "Traceback" not in err, err
+    assert "--workers 30: cannot place 30 workers on 25 cores" in err and "Traceback" not in err, err
     assert not (tmp_path / "metrics.json").exists()
 
 

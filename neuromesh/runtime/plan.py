@@ -9,8 +9,8 @@ it completed the step), and an empty packet (a token) back to each actor that se
 that sender never runs beyond its inbox window. A token is left out where another path already bounds
 the sender: if b sends no spikes to a, a's spikes to b need no token back when b's spikes reach a
 through some c (b -> c -> a). Then a, at step t, waits for c's step t - 1, which waited for b's t - 2,
-so a is at most two steps ahead of b: inside the window (inbox.WINDOW). SLAM on 4 workers loses one of
-its 8 envelopes a step this way.
+so a is at most two steps ahead of b: inside the window (inbox.WINDOW). On SLAM's 4-worker placement of
+2026-12-21 this left out one of 8 envelopes a step (its placement now links every pair both ways).
 """
 
 from __future__ import annotations
@@ -114,11 +114,22 @@ def waits(spikes: set[tuple[int, int]], n_actors: int, source: int | None) -> li
 
 
 def bounded_tokens(spikes: set[tuple[int, int]], source: int | None) -> set[tuple[int, int]]:
-    """The spike edges (a, b) whose tokens back, b -> a, are left out: b sends no spikes to a, but to some
-    c that sends spikes to a (a path of two lock-step links; the leading source bounds nothing)."""
+    """The spike edges (a, b) whose tokens back, b -> a, are left out (see ``token_free``)."""
+    n = 1 + max((max(e) for e in spikes), default=-1)
+    s = np.zeros((n, n), bool)
+    for a, b in spikes:
+        s[a, b] = True
+    return set(zip(*(x.tolist() for x in np.nonzero(token_free(s, source))), strict=True))
+
+
+def token_free(spikes: np.ndarray, source: int | None) -> np.ndarray:
+    """``spikes[a, b]``: a sends b spikes (a square boolean matrix over actors, no diagonal). True where
+    b's token back to a is left out: b sends no spikes to a, but to some c that sends spikes to a (a path
+    of two lock-step links; the leading source bounds nothing). A matrix, so that the placement search
+    can weigh thousands of placements by this rule."""
     assert WINDOW >= 2, "a path of two links bounds a sender two steps ahead"
-    core = {(a, b) for a, b in spikes if source not in (a, b)}
-    out_of: dict[int, set[int]] = {}
-    for a, b in core:
-        out_of.setdefault(a, set()).add(b)
-    return {(a, b) for a, b in core if (b, a) not in spikes and any((c, a) in core for c in out_of.get(b, ()))}
+    core = spikes.copy()
+    if source is not None and source < len(core):
+        core[source, :] = core[:, source] = False
+    two = (core.astype(np.int64) @ core.astype(np.int64)) > 0  # two[b, a]: a path b -> c -> a
+    return core & ~spikes.T & two.T

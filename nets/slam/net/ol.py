@@ -64,7 +64,9 @@ def add_ol(net: Network, p: SlamParams) -> None:
     mu_o, mu_i = match_unit(p, p.ol_acc_dv), match_unit(p, p.iol_acc_dv)
     # OL: rate 0 at ol_rate_lo, 1 at ol_rate_hi (mu); IOL: rate = mismatches / iol_rate_hi
     net.group("ol", N, _matcher(p, p.ol_acc_dv, p.ol_rate_hi * mu_o))
-    net.group("iol", N, _matcher(p, p.iol_acc_dv, p.iol_rate_hi * mu_i))
+    # IOL starts a core, so its cores hold the headings of OL's (10 a core): a placement can then keep each
+    # heading's two neurons, and iol -> ol, on one worker (docs/deploy.md)
+    net.group("iol", N, _matcher(p, p.iol_acc_dv, p.iol_rate_hi * mu_i), new_core=True)
     _dither(net, p, "ol", (p.ol_rate_hi - p.ol_rate_lo) * mu_o, wexp=7)
     _dither(net, p, "iol", p.iol_rate_hi * mu_i, wexp=6)
     h = np.arange(N)
