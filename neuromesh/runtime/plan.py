@@ -10,7 +10,7 @@ that sender never runs beyond its inbox window. A token is left out where anothe
 the sender: if b sends no spikes to a, a's spikes to b need no token back when b's spikes reach a
 through some c (b -> c -> a). Then a, at step t, waits for c's step t - 1, which waited for b's t - 2,
 so a is at most two steps ahead of b: inside the window (inbox.WINDOW). On SLAM's 4-worker placement of
-2026-12-21 this left out one of 8 envelopes a step (its placement now links every pair both ways).
+2026-12-21 this left out one of 8 envelopes a step (its placement now has no one-way link).
 """
 
 from __future__ import annotations
