@@ -13,6 +13,7 @@ import numpy as np
 
 from .mapping import Mapping
 from .network import Network
+from .placement import core_graph, envelopes
 
 
 def _pct(used: int, limit: int) -> float:
@@ -70,6 +71,8 @@ def resource_report(net: Network, mapping: Mapping, placement=None) -> dict:
         "per_core": cores,
         "ports": ports,
         "workers": workers,
+        # what a placement costs on the mesh: docs/deploy.md (the input source on worker 0)
+        "envelopes_per_step": envelopes(worker, core_graph(mapping), len(workers)),
     }
 
 
@@ -112,4 +115,7 @@ def format_report(rep: dict) -> str:
     for w in rep["workers"]:
         lines.append(f"{w['worker']:>6} {len(w['cores']):>6} {w['compartments']:>13} {w['synapses']:>9}  "
                      f"{core_ranges(w['cores'])}{'  + input source' if w['input_source'] else ''}")  # fmt: skip
+    if len(rep["workers"]) > 1:
+        lines.append(f"{rep['envelopes_per_step']} envelopes a step between workers (one for each pair of workers "
+                     "(from, to) that some actor waits on)")  # fmt: skip
     return "\n".join(lines)

@@ -177,7 +177,9 @@ def test_resource_report_counts_and_table(b1):
         assert c["util_pct"]["synapse_memory"] == round(100 * c["synapse_bits"] / m.limits.max_syn_bits, 1)
     assert [x["cores"] for x in rep["workers"]] == [np.nonzero(w == k)[0].tolist() for k in range(4)]
     assert rep["workers"][0]["input_source"] and not rep["workers"][1]["input_source"]
+    assert rep["envelopes_per_step"] == envelopes_of_plan(m, w, 4, 0) == 12  # B1: every worker to every other
     text = format_report(rep)
+    assert "12 envelopes a step between workers" in text
     assert "compartments" in text and "synapse memory" in text and "input ports" in text
     assert len(text.splitlines()) >= m.n_cores + 6
     json.dumps(rep)  # plain data
