@@ -30,6 +30,7 @@ core exactly once, every worker at least one core. The input source runs on work
 from __future__ import annotations
 
 import json
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -159,11 +160,11 @@ def _fewer_envelopes(runs: np.ndarray, graph: np.ndarray, load: np.ndarray, n_wo
         """Of the placement ``v``, in the order ``parts`` names them: e(nvelopes), p(airs of workers in
         contact), l(inks between cores across workers), s(um of the squared worker loads)."""
         links = _actor_links(v, graph, n_workers)
-        between = _between_workers(links, n_workers, source_worker)
+        between = cache(lambda: _between_workers(links, n_workers, source_worker))  # for p and l only
         part = {
             "e": lambda: _envelopes(links, n_workers, source_worker),
-            "p": lambda: int(np.count_nonzero(np.triu(between + between.T, 1))),
-            "l": lambda: int(between.sum()),
+            "p": lambda: int(np.count_nonzero(np.triu(between() + between().T, 1))),
+            "l": lambda: int(between().sum()),
             "s": lambda: round(float(np.square(np.bincount(v, load)).sum()), 12),
         }
         return tuple(part[k]() for k in parts)
